@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Creates .venv (if absent) and installs swarmrt with the given extras. The CPU torch build is installed
+# first when the ml extra is requested, so pip never pulls a multi-GB CUDA build.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+extras="${1:-}"
+if [ ! -x .venv/bin/python ]; then python3 -m venv .venv; fi
+. .venv/bin/activate
+python -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null 2>&1 || true
+if [[ ",$extras," == *",ml,"* ]]; then python -m pip install -q "torch==2.13.0"; fi
+if [ -n "$extras" ]; then python -m pip install -q -e ".[$extras]"; else python -m pip install -q -e .; fi

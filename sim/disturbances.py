@@ -1,0 +1,306 @@
+"""Switchable "truth" effects the nominal model (:mod:`swarmrt.dynamics`) misses.
+
+World frame ENU (z up), SI units. For M UAVs the true translational dynamics integrated by
+:class:`sim.world.World` are::
+
+    m_true_i * p_i'' = u_i + F_i(t, p_i, v_i, u_i) + m_true_i * g
+
+where ``F`` (M, 3) [N] is the sum of the enabled force effects below and ``m_true`` (M,) comes from
+:class:`MassMismatch`. Effects (each configured by a pydantic model with ``extra="forbid"``):
+
+* :class:`MassMismatch` -- ``m_true = m_bar * (1 + mass_error + mass_error_std * xi_i)``, xi_i ~ N(0, 1)
+  drawn once per UAV; thrust gain error as the force ``F = (thrust_gain - 1) * u`` (so the applied force is
+  ``thrust_gain * u``). Defaults: mass_error 0.05, mass_error_std 0, thrust_gain 1.
+* :class:`GustWind` -- wind velocity ``w(t) = w_mean + g(t)``; each axis of ``g`` is an Ornstein-Uhlenbeck
+  process ``dg = -g/tau dt + sigma sqrt(2/tau) dW`` (stationary std ``sigma``), propagated exactly over a
+  substep h: ``g+ = g e^{-h/tau} + sigma sqrt(1 - e^{-2h/tau}) xi``. One process shared by all UAVs (spatially
+  uniform field) unless ``shared=False``. Defaults: mean (1, 0, 0) m/s, sigma 0.5 m/s, tau 2 s. The wind has
+  no force of its own: it acts through :class:`AirDrag` (the config rejects wind without drag).
+* :class:`AirDrag` -- linear rotor drag on the air-relative velocity ``F = -k ⊙ (v - w)``, per-axis ``k``
+  [N s/m] (default 0.1); ``w = 0`` when wind is off, i.e. plain rotor drag ``F = -k ⊙ v``.
+* :class:`ForceNoise` -- i.i.d. force noise per UAV and axis, Gaussian with std ``std`` [N] (default 0.2) or
+  Cauchy with scale ``std`` (heavy tails, paper Fig. 5), optionally clipped to ``|F| <= clip``; held constant
+  and resampled at each control tick (``resample="tick"``, default) or each substep (``"substep"``).
+
+Contract used by the world, per control period: ``start_tick()`` once, then for each substep of length h any
+number of ``force(t, pos, vel, u)`` calls (stochastic state is held within a substep) followed by
+``advance(h)``. New effects (downwash, ...) implement :class:`Effect` and are added with
+:meth:`Disturbances.add`. Every random draw comes from a child of the seed, one stream per effect, so switching
+one effect on or off does not change the others' draws.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Protocol
+
+import numpy as np
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+
+
+def _broadcast3(v: object) -> object:
+    return (float(v),) * 3 if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+
+
+def _nonneg(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    if any(not np.isfinite(c) or c < 0 for c in v):
+        raise ValueError(f"components must be finite and >= 0, got {v}")
+    return v
+
+
+Vec3 = Annotated[tuple[float, float, float], BeforeValidator(_broadcast3)]
+NonNegVec3 = Annotated[tuple[float, float, float], BeforeValidator(_broadcast3), AfterValidator(_nonneg)]
+
+
+class _Cfg(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class MassConfig(_Cfg):
+    enabled: bool = True
+    mass_error: float = Field(0.05, gt=-1.0)  # relative, m_true = m_bar (1 + mass_error)
+    mass_error_std: float = Field(0.0, ge=0.0)  # per-UAV spread of the relative error
+    thrust_gain: float = Field(1.0, gt=0.0)  # applied force = thrust_gain * u
+
+
+class DragConfig(_Cfg):
+    enabled: bool = True
+    k: NonNegVec3 = (0.1, 0.1, 0.1)  # [N s/m] per axis
+
+
+class WindConfig(_Cfg):
+    enabled: bool = True
+    mean: Vec3 = (1.0, 0.0, 0.0)  # [m/s]
+    sigma: NonNegVec3 = (0.5, 0.5, 0.5)  # [m/s] stationary gust std per axis
+    tau: float = Field(2.0, gt=0.0)  # [s] gust time constant
+    shared: bool = True  # one gust process for the whole swarm (uniform field)
+    stationary_start: bool = True  # g(0) ~ N(0, sigma^2), else g(0) = 0
+
+
+class ForceNoiseConfig(_Cfg):
+    enabled: bool = True
+    std: NonNegVec3 = (0.2, 0.2, 0.2)  # [N] Gaussian std, or Cauchy scale
+    distribution: Literal["gaussian", "cauchy"] = "gaussian"
+    resample: Literal["tick", "substep"] = "tick"
+    clip: float | None = Field(None, gt=0.0)  # [N] per-component clip, None = off
+
+
+class DisturbanceConfig(_Cfg):
+    """All truth effects; the defaults are the "moderate" preset. ``DisturbanceConfig.none()`` is all off."""
+
+    mass: MassConfig = MassConfig()
+    drag: DragConfig = DragConfig()
+    wind: WindConfig = WindConfig()
+    noise: ForceNoiseConfig = ForceNoiseConfig()
+
+    @model_validator(mode="after")
+    def _wind_needs_drag(self) -> DisturbanceConfig:
+        if self.wind.enabled and not self.drag.enabled:
+            raise ValueError(
+                "wind.enabled requires drag.enabled (wind acts through drag on air-relative velocity)"
+            )
+        return self
+
+    @classmethod
+    def none(cls) -> DisturbanceConfig:
+        off = {"enabled": False}
+        return cls(mass=off, drag=off, wind=off, noise=off)
+
+    @classmethod
+    def preset(cls, name: str) -> DisturbanceConfig:
+        """``"none"`` (world == nominal model) or ``"moderate"`` (the defaults)."""
+        if name == "none":
+            return cls.none()
+        if name == "moderate":
+            return cls()
+        raise ValueError(f"unknown disturbance preset {name!r}; choose 'none' or 'moderate'")
+
+
+class Effect(Protocol):
+    """Extension point: one force effect on M UAVs. ``force`` returns (M, 3) [N]."""
+
+    state_dependent: bool  # force depends on t, pos or vel (world then integrates with RK4)
+    substep_varying: bool  # stochastic state changes between substeps of one tick
+
+    def start_tick(self) -> None: ...
+
+    def advance(self, h: float) -> None: ...
+
+    def force(self, t: float, pos: np.ndarray, vel: np.ndarray, u: np.ndarray) -> np.ndarray: ...
+
+
+class MassMismatch:
+    """True mass (M,) [kg] and thrust-gain error force ``(thrust_gain - 1) u``; see module docstring."""
+
+    state_dependent = False
+    substep_varying = False
+
+    def __init__(self, cfg: MassConfig, n_uav: int, nominal_mass: float, rng: np.random.Generator) -> None:
+        rel = cfg.mass_error + cfg.mass_error_std * rng.standard_normal(n_uav)
+        if np.any(rel <= -1.0):
+            raise ValueError("mass.mass_error_std draw gave a non-positive true mass")
+        self.true_mass = nominal_mass * (1.0 + rel)  # (M,)
+        self.thrust_gain = cfg.thrust_gain
+
+    def start_tick(self) -> None:
+        pass
+
+    def advance(self, h: float) -> None:
+        pass
+
+    def force(self, t: float, pos: np.ndarray, vel: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return (self.thrust_gain - 1.0) * u
+
+
+class GustWind:
+    """Mean wind + per-axis OU gusts; ``velocity`` (M, 3) [m/s]. Not a force (see :class:`AirDrag`)."""
+
+    def __init__(self, cfg: WindConfig, n_uav: int, rng: np.random.Generator) -> None:
+        self.mean = np.asarray(cfg.mean, dtype=float)
+        self.sigma = np.asarray(cfg.sigma, dtype=float)
+        self.tau = cfg.tau
+        self._n = n_uav
+        self._rng = rng
+        rows = 1 if cfg.shared else n_uav
+        self.gust = (
+            self.sigma * rng.standard_normal((rows, 3)) if cfg.stationary_start else np.zeros((rows, 3))
+        )
+
+    @property
+    def velocity(self) -> np.ndarray:
+        return np.broadcast_to(self.mean + self.gust, (self._n, 3))
+
+    def advance(self, h: float) -> None:
+        phi = np.exp(-h / self.tau)
+        xi = self._rng.standard_normal(self.gust.shape)
+        self.gust = phi * self.gust + self.sigma * np.sqrt(1.0 - phi * phi) * xi
+
+
+class AirDrag:
+    """Linear drag on air-relative velocity ``F = -k ⊙ (v - w)``, (M, 3) [N]."""
+
+    state_dependent = True
+    substep_varying = False  # the wind it reads is advanced by :class:`Disturbances`
+
+    def __init__(self, cfg: DragConfig, wind: GustWind | None) -> None:
+        self.k = np.asarray(cfg.k, dtype=float)
+        self.wind = wind
+
+    def start_tick(self) -> None:
+        pass
+
+    def advance(self, h: float) -> None:
+        pass
+
+    def force(self, t: float, pos: np.ndarray, vel: np.ndarray, u: np.ndarray) -> np.ndarray:
+        rel = vel if self.wind is None else vel - self.wind.velocity
+        return -self.k * rel
+
+
+class ForceNoise:
+    """Gaussian / Cauchy force noise (M, 3) [N], held over a tick or a substep; see module docstring."""
+
+    state_dependent = False
+
+    def __init__(self, cfg: ForceNoiseConfig, n_uav: int, rng: np.random.Generator) -> None:
+        self.cfg = cfg
+        self.std = np.asarray(cfg.std, dtype=float)
+        self.substep_varying = cfg.resample == "substep"
+        self._n = n_uav
+        self._rng = rng
+        self.value = self._draw()
+
+    def _draw(self) -> np.ndarray:
+        shape = (self._n, 3)
+        z = (
+            self._rng.standard_cauchy(shape)
+            if self.cfg.distribution == "cauchy"
+            else self._rng.standard_normal(shape)
+        )
+        f = self.std * z
+        return f if self.cfg.clip is None else np.clip(f, -self.cfg.clip, self.cfg.clip)
+
+    def start_tick(self) -> None:
+        if not self.substep_varying:
+            self.value = self._draw()
+
+    def advance(self, h: float) -> None:
+        if self.substep_varying:
+            self.value = self._draw()
+
+    def force(self, t: float, pos: np.ndarray, vel: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.value
+
+
+class Disturbances:
+    """The enabled effects for M UAVs; ``force(t, pos (M,3), vel (M,3), u (M,3)) -> (M,3)`` [N].
+
+    ``true_mass`` (M,) [kg]; ``wind_velocity`` (M, 3) [m/s] (zeros without wind). ``rng`` is an int seed, a
+    numpy Generator (child streams are spawned from it) or None (fresh entropy).
+    """
+
+    def __init__(
+        self,
+        cfg: DisturbanceConfig,
+        n_uav: int,
+        nominal_mass: float,
+        rng: int | np.random.Generator | None = 0,
+    ) -> None:
+        self.cfg = cfg
+        self.n_uav = n_uav
+        r_mass, r_wind, r_noise, self._r_extra = np.random.default_rng(rng).spawn(4)
+        self.effects: list[Effect] = []
+        self.wind: GustWind | None = None
+        self.true_mass = np.full(n_uav, float(nominal_mass))
+        if cfg.mass.enabled:
+            mm = MassMismatch(cfg.mass, n_uav, nominal_mass, r_mass)
+            self.true_mass = mm.true_mass
+            if mm.thrust_gain != 1.0:
+                self.effects.append(mm)
+        if cfg.wind.enabled:
+            self.wind = GustWind(cfg.wind, n_uav, r_wind)
+        if cfg.drag.enabled:
+            self.effects.append(AirDrag(cfg.drag, self.wind))
+        if cfg.noise.enabled:
+            self.effects.append(ForceNoise(cfg.noise, n_uav, r_noise))
+
+    def add(self, effect: Effect) -> None:
+        """Register an extra effect (extension point for downwash etc.)."""
+        self.effects.append(effect)
+
+    def spawn_rng(self) -> np.random.Generator:
+        """A fresh deterministic child stream for an extra effect."""
+        return self._r_extra.spawn(1)[0]
+
+    @property
+    def active(self) -> bool:
+        """False when the truth equals the nominal model exactly (no force effect, true mass == nominal)."""
+        return bool(self.effects) or self.cfg.mass.enabled
+
+    @property
+    def constant_over_tick(self) -> bool:
+        """True when the total force is constant over a control period (exact ZOH over dt applies)."""
+        return not any(e.state_dependent or e.substep_varying for e in self.effects)
+
+    @property
+    def state_dependent(self) -> bool:
+        return any(e.state_dependent for e in self.effects)
+
+    @property
+    def wind_velocity(self) -> np.ndarray:
+        return np.zeros((self.n_uav, 3)) if self.wind is None else np.array(self.wind.velocity)
+
+    def start_tick(self) -> None:
+        for e in self.effects:
+            e.start_tick()
+
+    def advance(self, h: float) -> None:
+        if self.wind is not None:
+            self.wind.advance(h)
+        for e in self.effects:
+            e.advance(h)
+
+    def force(self, t: float, pos: np.ndarray, vel: np.ndarray, u: np.ndarray) -> np.ndarray:
+        total = np.zeros((self.n_uav, 3))
+        for e in self.effects:
+            total = total + e.force(t, pos, vel, u)
+        return total
