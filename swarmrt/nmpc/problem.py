@@ -170,7 +170,7 @@ def build_expressions(cfg: NmpcConfig) -> OcpExpressions:
             zs = lay.z_index(k)
             lin[zs.start + NU:zs.stop] = wt.slack_l1
         x_next = step_ca(params, xk, uk, delta[:, k], cfg.dt)
-        g.append(x_next - w[lay.x_index(k + 1)])
+        g.append(w[lay.x_index(k + 1)] - x_next)  # gap: x_{k+1} - f_d(x_k, u_k)  (fatrop needs this sign)
         lbg += [0.0] * NX
         ubg += [0.0] * NX
         for j in range(n):

@@ -131,24 +131,24 @@ class OptiBaseline:
         ocp = ocp or build_expressions(cfg)
         self.ocp = ocp
         opti = ca.Opti()
-        w = opti.variable(ocp.layout.nw)
-        P = opti.parameter(ocp.layout.np_)
-        lbw = opti.parameter(ocp.layout.nw)
-        ubw = opti.parameter(ocp.layout.nw)
-        f = ca.Function("f", [ocp.w, ocp.P], [ocp.objective])
-        gfun = ca.Function("g", [ocp.w, ocp.P], [ocp.g])
-        opti.minimize(f(w, P))
-        gv = gfun(w, P)
+        lay = ocp.layout
+        w = opti.variable(lay.nw)
+        P = opti.parameter(lay.np_)
+        lbw = opti.parameter(lay.nw)
+        ubw = opti.parameter(lay.nw)
+        expr = ca.Function("ocp", [ocp.w, ocp.P], [ocp.objective, ocp.g])
+        f, gv = expr(w, P)
+        opti.minimize(f)
         eq = np.isfinite(ocp.ubg) & (ocp.lbg == ocp.ubg)
-        for i in range(ocp.g.shape[0]):
-            opti.subject_to(gv[i] == 0 if eq[i] else gv[i] >= ocp.lbg[i])
-        # bounds as plain constraints, the way a user of Opti writes them (infinite ones skipped)
-        lb_t, ub_t = variable_bounds(ocp.layout, np.zeros(6), np.zeros(3), np.ones(3))
+        opti.subject_to(gv[np.flatnonzero(eq).tolist()] == 0)
+        if np.any(~eq):
+            ineq = np.flatnonzero(~eq).tolist()
+            opti.subject_to(gv[ineq] >= ca.DM(ocp.lbg[ineq]))
+        # bounds as plain vector constraints, the way a user of Opti writes them (infinite ones skipped)
+        lb_t, ub_t = variable_bounds(lay, np.zeros(NX), np.zeros(3), np.ones(3))
         fin_lb, fin_ub = np.isfinite(lb_t), np.isfinite(ub_t)
-        for i in np.flatnonzero(fin_lb):
-            opti.subject_to(w[int(i)] >= lbw[int(i)])
-        for i in np.flatnonzero(fin_ub):
-            opti.subject_to(w[int(i)] <= ubw[int(i)])
+        opti.subject_to(w[np.flatnonzero(fin_lb).tolist()] >= lbw[np.flatnonzero(fin_lb).tolist()])
+        opti.subject_to(w[np.flatnonzero(fin_ub).tolist()] <= ubw[np.flatnonzero(fin_ub).tolist()])
         opti.solver("ipopt", {"print_time": False, "error_on_fail": False}, {"print_level": 0, "sb": "yes"})
         self._opti, self._w, self._P, self._lbw, self._ubw = opti, w, P, lbw, ubw
         self._fin_lb, self._fin_ub = fin_lb, fin_ub

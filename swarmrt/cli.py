@@ -1,0 +1,61 @@
+"""``swarmrt`` command line. Sub-commands import their modules lazily so ``swarmrt --help`` is instant.
+
+    swarmrt demo [--out DIR]                      fly the default 3-UAV triangle with link faults
+    swarmrt run CONFIG.yaml [--set k=v ...]       spawn sim + agents + supervisor as OS processes
+    swarmrt bench nmpc|bus|swarm [--json FILE]    benchmarks (print a table, write JSON)
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+BENCHES = {
+    "nmpc": ("swarmrt.bench.nmpc", "closed-loop DNMPC solver benchmark (GN-RTI vs ipopt vs Opti) and --horizon-sweep"),
+    "bus": ("swarmrt.bench.bus", "one-way latency/throughput of the bus layer vs raw zenoh vs UDP"),
+    "swarm": ("swarmrt.bench.swarm", "lockstep runs with 3/10/30 UAVs as real processes: tick cost, memory"),
+}
+
+
+def _add_bench(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("bench", help="benchmarks (commands, not tests): print a table and write JSON",
+                       description="Benchmarks print a table and, with --json, write machine-readable results.")
+    bsub = p.add_subparsers(dest="bench", required=True, metavar="{" + ",".join(BENCHES) + "}")
+    for name, (mod, help_) in BENCHES.items():
+        bp = bsub.add_parser(name, help=help_, description=help_)
+        bp.set_defaults(_module=mod)
+        try:
+            importlib.import_module(mod).add_arguments(bp)
+        except ModuleNotFoundError as exc:  # a benchmark whose module is not there yet
+            bp.set_defaults(_missing=str(exc))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="swarmrt",
+        description="Runtime for UAV swarms flying tight formations with distributed NMPC and learned dynamics.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    _add_bench(sub)
+    for name, mod in (("run", "swarmrt.launch"), ("demo", "swarmrt.launch")):
+        try:
+            m = importlib.import_module(mod)
+        except ModuleNotFoundError:
+            continue
+        getattr(m, f"add_{name}_parser")(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "_missing", None):
+        print(f"swarmrt: this command is not available: {args._missing}", file=sys.stderr)
+        return 2
+    if args.command == "bench":
+        return int(importlib.import_module(args._module).run(args) or 0)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
