@@ -1,0 +1,113 @@
+"""``DroneAgent``: one UAV's brain, without any I/O. The process wrapper (:mod:`agents.process`) and the
+in-process runner (:mod:`swarmrt.inprocess`) both call ``tick(state)`` once per control period.
+
+One tick: read own state -> neighbours' latest plans (time-aligned by the controller) and predicted
+positions -> residual forecast -> NMPC step -> Command + own time-stamped plan. Neighbours are the
+``agent.max_neighbours`` nearest UAVs in the formation layout, fixed at start, so the cost of a tick
+depends on the neighbour count, not on the swarm size.
+
+Modes: ``fly`` tracks the scenario reference; ``hold`` and ``estop`` (latched) hover at the position where
+they were entered; ``land`` descends at 0.5 m/s from there to z = 0.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from agents.inbox import PlanInbox
+from bus_schemas import Command, DroneState, Header, PlanBroadcast
+from sim.scenarios import Scenario
+from swarmrt.config import RunConfig
+from swarmrt.linkemu import LinkTable
+from swarmrt.nmpc import NmpcController, NmpcResult
+from swarmrt.predictor import make_predictor
+from swarmrt.residual import make_residual
+
+LAND_SPEED = 0.5  # [m/s]
+
+
+def formation_neighbours(offsets: np.ndarray, me: int, k: int | None) -> list[int]:
+    """The ``k`` UAVs nearest to ``me`` in the layout ``offsets`` (M, 3) (all others when k is None)."""
+    d = np.linalg.norm(offsets - offsets[me], axis=1)
+    order = [int(j) for j in np.argsort(d, kind="stable") if j != me]
+    return order if k is None else order[:k]
+
+
+@dataclass
+class TickOutput:
+    command: Command
+    plan: PlanBroadcast | None
+    result: NmpcResult
+    tick_ms: float
+
+
+class DroneAgent:
+    def __init__(self, uav: int, cfg: RunConfig, scenario: Scenario | None = None,
+                 links: LinkTable | None = None) -> None:
+        self.uav, self.cfg = uav, cfg
+        self.scenario = scenario or cfg.build_scenario()
+        ref = self.scenario.reference
+        if not 0 <= uav < ref.n_uav:
+            raise ValueError(f"uav id {uav} is not in the scenario's {ref.n_uav} UAVs")
+        self.neighbours = formation_neighbours(ref.offsets, uav, cfg.agent.max_neighbours)
+        self.d_ref = ref.d_ref()
+        nmpc_cfg = cfg.nmpc.model_copy(update={"max_neighbours": len(self.neighbours)})
+        self.ctrl = NmpcController(nmpc_cfg)
+        self.inbox = PlanInbox(uav, self.neighbours, links or LinkTable(cfg.links, cfg.seed), cfg.nmpc.dt)
+        self.predictor = make_predictor(cfg.agent.predictor)
+        self.residual = make_residual(cfg.agent.residual)
+        self.deadline_ms = cfg.agent.deadline_ms or 1e3 * cfg.nmpc.dt
+        self.src = f"uav{uav}"
+        self.mode = "fly"
+        self._hold: tuple[float, np.ndarray] | None = None
+        self.tick_ms: list[float] = []
+        self.deadline_misses = 0
+        self._grid = cfg.nmpc.dt * np.arange(cfg.nmpc.horizon + 1)
+
+    # ------------------------------------------------------------------ modes
+    def set_mode(self, mode: str, t: float, pos: np.ndarray) -> None:
+        if self.mode == "estop" or mode == self.mode:
+            return  # estop is latched
+        self.mode = mode
+        self._hold = None if mode == "fly" else (t, np.asarray(pos, dtype=float).copy())
+
+    def reference(self, t: float) -> np.ndarray:
+        """x_ref (N+1, 6) on ``t + k dt`` for the current mode."""
+        times = t + self._grid
+        if self._hold is None:
+            return self.scenario.reference.ref(self.uav, times)
+        t0, p0 = self._hold
+        ref = np.zeros((times.size, 6))
+        ref[:, :3] = p0
+        if self.mode == "land":
+            ref[:, 2] = np.maximum(p0[2] - LAND_SPEED * (times - t0), 0.0)
+            ref[:, 5] = np.where(ref[:, 2] > 0.0, -LAND_SPEED, 0.0)
+        return ref
+
+    # ------------------------------------------------------------------ tick
+    def tick(self, state: DroneState) -> TickOutput:
+        tic = time.perf_counter()
+        t = state.t
+        x0 = np.array([*state.pos, *state.vel], dtype=float)
+        self.inbox.release(t)
+        nbrs = self.inbox.neighbour_inputs(t, self.d_ref, self.predictor)
+        delta = self.residual.predict(None)
+        res = self.ctrl.step(t, x0, self.reference(t), nbrs, delta)
+        cmd = Command(header=Header(src=self.src, seq=state.k, stamp=t), uav=self.uav, k=state.k, t=t,
+                      force=tuple(float(v) for v in res.u0), status=res.status[:32],
+                      solve_ms=float(res.solve_ms))
+        plan = None
+        if np.all(np.isfinite(res.x_plan)):
+            plan = PlanBroadcast.from_arrays(Header(src=self.src, seq=state.k, stamp=t), self.uav, t,
+                                             self.cfg.nmpc.dt, res.x_plan[:, :3], res.x_plan[:, 3:6])
+        ms = 1e3 * (time.perf_counter() - tic)
+        self.tick_ms.append(ms)
+        self.deadline_misses += int(ms > self.deadline_ms)
+        return TickOutput(cmd, plan, res, ms)
+
+    @property
+    def stale_neighbours(self) -> int:
+        return self.ctrl.stats.stale_neighbours

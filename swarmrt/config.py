@@ -1,0 +1,161 @@
+"""Run configuration: one pydantic tree, loaded from YAML with ``--set key=value`` overrides.
+
+Errors name the offending key (``nmpc.horizon: Input should be less than or equal to 48``); unknown keys
+are rejected everywhere (``extra="forbid"``). ``--set`` values are parsed as YAML scalars/lists, so
+``--set links.default.loss=0.2``, ``--set nmpc.solver=ipopt``, ``--set scenario.params.speed=3``.
+"""
+
+from __future__ import annotations
+
+import inspect
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from sim.disturbances import DisturbanceConfig
+from sim.scenarios import SCENARIOS, Scenario, make_scenario
+from swarmrt.linkemu import LinkConfig
+from swarmrt.nmpc.config import NmpcConfig
+
+
+class ConfigError(ValueError):
+    """A bad config: the message names the key."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ScenarioConfig(_Strict):
+    """Named scenario from :data:`sim.scenarios.SCENARIOS` and keyword overrides of its factory."""
+
+    name: str = "triangle-circle"
+    params: dict[str, float | int] = {}
+
+    @model_validator(mode="after")
+    def _known(self) -> "ScenarioConfig":
+        if self.name not in SCENARIOS:
+            raise ValueError(f"unknown scenario {self.name!r}; known: {', '.join(sorted(SCENARIOS))}")
+        known = set(inspect.signature(SCENARIOS[self.name]).parameters)
+        for key in self.params:
+            if key not in known:
+                raise ValueError(f"params.{key}: not a parameter of {self.name} (known: {', '.join(sorted(known))})")
+        try:
+            make_scenario(self.name, **self.params)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"params: {exc}") from None
+        return self
+
+
+class SimConfig(_Strict):
+    substeps: int = Field(10, ge=1, description="integration substeps per control period")
+    disturbances: DisturbanceConfig = DisturbanceConfig()
+    lockstep_timeout_s: float = Field(1.0, gt=0, description="wall time to wait for a command before holding")
+    startup_timeout_s: float = Field(30.0, gt=0, description="wall time to wait for every process")
+
+
+class AgentConfig(_Strict):
+    predictor: Literal["cv"] = Field("cv", description="neighbour predictor (cv: constant velocity)")
+    residual: Literal["zero"] = Field("zero", description="residual model (zero: nominal DNMPC)")
+    max_neighbours: int | None = Field(None, ge=1, description="nearest neighbours kept (None: all)")
+    deadline_ms: float | None = Field(None, gt=0, description="tick compute budget (None: control period)")
+    status_every: int = Field(10, ge=1, description="publish AgentStatus every this many ticks")
+    plan_wait_s: float = Field(0.5, gt=0, description="lockstep: wall time to wait for neighbours' plans")
+
+
+class SupervisorConfig(_Strict):
+    print_every_s: float = Field(1.0, gt=0, description="live status line period (wall)")
+    final_timeout_s: float = Field(10.0, gt=0, description="wait for the agents' final reports")
+
+
+class BusSection(_Strict):
+    base_port: int = Field(0, ge=0, le=65000, description="first loopback port (0: pick free ports)")
+    zenoh_config: str | None = Field(None, description="zenoh JSON5 file for deployments (overrides loopback)")
+
+
+class RunConfig(_Strict):
+    swarm: str = Field("default", pattern=r"^[A-Za-z0-9_\-]+$")
+    clock: Literal["lockstep", "realtime"] = "lockstep"
+    duration_s: float = Field(30.0, gt=0, description="simulated time [s]")
+    seed: int = 0
+    scenario: ScenarioConfig = ScenarioConfig()
+    nmpc: NmpcConfig = NmpcConfig()
+    sim: SimConfig = SimConfig()
+    agent: AgentConfig = AgentConfig()
+    supervisor: SupervisorConfig = SupervisorConfig()
+    links: LinkConfig = LinkConfig()
+    bus: BusSection = BusSection()
+
+    def build_scenario(self) -> Scenario:
+        return make_scenario(self.scenario.name, **self.scenario.params)
+
+    @property
+    def n_uav(self) -> int:
+        return self.build_scenario().n_uav
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration_s / self.nmpc.dt))
+
+
+def _set_dotted(tree: dict, dotted: str, value: Any) -> None:
+    parts = dotted.split(".")
+    node = tree
+    for p in parts[:-1]:
+        child = node.get(p)
+        if child is None:
+            child = node[p] = {}
+        if not isinstance(child, dict):
+            raise ConfigError(f"--set {dotted}: {p!r} is not a section")
+        node = child
+    node[parts[-1]] = value
+
+
+def parse_overrides(items: list[str] | None) -> list[tuple[str, Any]]:
+    out = []
+    for item in items or []:
+        key, sep, raw = item.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError(f"--set expects key=value, got {item!r}")
+        out.append((key.strip(), yaml.safe_load(raw) if raw.strip() else None))
+    return out
+
+
+def format_validation_error(exc: ValidationError) -> str:
+    lines = []
+    for e in exc.errors():
+        loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-"))
+        lines.append(f"{loc or '<root>'}: {e['msg']}")
+    return "; ".join(lines)
+
+
+def load_config(path: str | Path | None = None, overrides: list[str] | None = None,
+                preset: str | None = None) -> RunConfig:
+    """YAML file (or packaged preset, or defaults) + ``key=value`` overrides -> validated RunConfig."""
+    tree: dict = {}
+    if preset is not None:
+        text = resources.files("swarmrt.presets").joinpath(f"{preset}.yaml").read_text()
+        tree = yaml.safe_load(text) or {}
+    if path is not None:
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"config file not found: {path}")
+        try:
+            tree = yaml.safe_load(path.read_text()) or {}
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+        if not isinstance(tree, dict):
+            raise ConfigError(f"{path}: top level must be a mapping")
+    for key, value in parse_overrides(overrides):
+        _set_dotted(tree, key, value)
+    try:
+        return RunConfig.model_validate(tree)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(exc)) from None
+
+
+def dump_config(cfg: RunConfig) -> str:
+    return yaml.safe_dump(cfg.model_dump(mode="json"), sort_keys=False)

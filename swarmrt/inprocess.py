@@ -1,0 +1,59 @@
+"""In-process runner: the same :class:`sim.core.Simulator` and :class:`agents.drone.DroneAgent` classes as
+the processes, stepped in lockstep without any bus. Used for dataset generation, sweeps and the test that
+lockstep over Zenoh gives the same trajectories. Plans go through each receiver's own
+:class:`agents.inbox.PlanInbox` (same link emulation, same seeds) exactly as in the agent process.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from agents.drone import DroneAgent
+from sim.core import Simulator
+from swarmrt.config import RunConfig
+
+
+@dataclass
+class RunRecord:
+    """Per-tick arrays of a run. t (K,), pos/vel (K, M, 3), ref (K, M, 3), force (K, M, 3), residual (K, M, 3)
+    true residual over the period that starts at t_k, status (K, M)."""
+
+    t: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    ref: np.ndarray
+    force: np.ndarray
+    residual: np.ndarray
+    status: np.ndarray
+    agents: list[DroneAgent] = field(default_factory=list)
+    wall_s: float = 0.0
+
+
+def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None) -> RunRecord:
+    sim = Simulator(cfg)
+    agents = [DroneAgent(i, cfg, sim.scenario) for i in range(sim.n_uav)]
+    K, M = steps or cfg.steps, sim.n_uav
+    t, pos, vel = np.zeros(K), np.zeros((K, M, 3)), np.zeros((K, M, 3))
+    ref, force, resid = np.zeros((K, M, 3)), np.zeros((K, M, 3)), np.zeros((K, M, 3))
+    status = np.empty((K, M), dtype=object)
+    wall = time.perf_counter()
+    for k in range(K):
+        states = sim.states()
+        t[k] = sim.t
+        outs = [a.tick(states[i]) for i, a in enumerate(agents)]
+        for i, o in enumerate(outs):
+            pos[k, i], vel[k, i] = states[i].pos, states[i].vel
+            ref[k, i] = agents[i].reference(sim.t)[0, :3]
+            force[k, i], status[k, i] = o.command.force, o.command.status
+            if o.plan is not None:
+                for a in agents:
+                    if i in a.neighbours:
+                        a.inbox.put(o.plan)
+        sim.step({i: o.command for i, o in enumerate(outs)})
+        resid[k] = sim.world.last_residual
+        if progress is not None:
+            progress(k)
+    return RunRecord(t, pos, vel, ref, force, resid, status, agents, time.perf_counter() - wall)
