@@ -64,6 +64,7 @@ class DroneAgent:
         self.mode = "fly"
         self._hold: tuple[float, np.ndarray] | None = None
         self.tick_ms: list[float] = []
+        self.last: TickOutput | None = None
         self.deadline_misses = 0
         self._grid = cfg.nmpc.dt * np.arange(cfg.nmpc.horizon + 1)
 
@@ -106,8 +107,10 @@ class DroneAgent:
         ms = 1e3 * (time.perf_counter() - tic)
         self.tick_ms.append(ms)
         self.deadline_misses += int(ms > self.deadline_ms)
-        return TickOutput(cmd, plan, res, ms)
+        self.last = TickOutput(cmd, plan, res, ms)
+        return self.last
 
     @property
-    def stale_neighbours(self) -> int:
-        return self.ctrl.stats.stale_neighbours
+    def stale_now(self) -> int:
+        """Neighbours handled with the stale fallback in the last tick."""
+        return 0 if self.last is None else sum(1 for n in self.last.result.neighbours if n.stale)

@@ -1,0 +1,142 @@
+"""The per-UAV process: ``DroneAgent`` on the bus.
+
+Subscribes to its own state, its neighbours' plans, run control, mode requests and e-stop; publishes its
+plan, then its command (so a neighbour's plan for tick k is always on the wire before the sim can start
+tick k+1), a status heartbeat every ``agent.status_every`` ticks and a final report. Callbacks never run
+Python code: every subscription is a ring channel drained in this loop.
+
+Lockstep: before tick k the agent waits (``agent.plan_wait_s`` wall time at most) until every *live*
+neighbour's plan of tick k-1 has physically arrived, so the same plans are used whatever the scheduling;
+a silent or dead neighbour is not waited for (the controller's stale fallback takes over).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import numpy as np
+
+from agents.drone import DroneAgent
+from bus_schemas import (AgentReport, AgentStatus, DroneState, EStop, Header, LinkReport, ModeRequest,
+                         PlanBroadcast, RunControl, keys)
+from swarmrt.bus import Bus
+from swarmrt.config import RunConfig
+
+
+def _q(x: list[float], q: float) -> float | None:
+    return float(np.percentile(x, q)) if len(x) else None
+
+
+class AgentProcess:
+    def __init__(self, uav: int, cfg: RunConfig, bus: Bus) -> None:
+        self.uav, self.cfg, self.bus = uav, cfg, bus
+        self.agent = DroneAgent(uav, cfg)
+        self.swarm = cfg.swarm
+
+    def run(self, stop=None) -> int:
+        a, bus, sw, me = self.agent, self.bus, self.swarm, self.uav
+        state_sub = bus.subscribe(keys.state(sw, me), DroneState, capacity=256)
+        plan_subs = [bus.subscribe(keys.plan(sw, j), PlanBroadcast, capacity=256) for j in a.neighbours]
+        ctrl_sub = bus.subscribe(keys.control(sw), RunControl, capacity=8)
+        mode_sub = bus.subscribe(keys.mode(sw), ModeRequest, capacity=16)
+        estop_sub = bus.subscribe(keys.estop(sw), EStop, capacity=4)
+        plan_pub = bus.publisher(keys.plan(sw, me), block=True)
+        cmd_pub = bus.publisher(keys.cmd(sw, me), block=True)
+        status_pub = bus.publisher(keys.status(sw, me))
+        report_pub = bus.publisher(keys.report(sw, me), block=True)
+        token = bus.declare_token(keys.alive(sw, "agent", f"uav{me}"))
+        live = bus.liveliness(keys.all_alive(sw, "agent"))
+        want = {keys.alive(sw, "agent", f"uav{j}") for j in a.neighbours}
+        deadline = time.monotonic() + self.cfg.sim.startup_timeout_s
+        while not want <= live.alive() and time.monotonic() < deadline:
+            time.sleep(0.005)  # neighbours' subscriptions are declared before their tokens
+        ready = bus.declare_token(keys.alive(sw, "ready", f"uav{me}"))
+        lockstep = self.cfg.clock == "lockstep"
+        subs = [state_sub, ctrl_sub, mode_sub, estop_sub, *plan_subs]
+        done, last = False, None
+        while not done and not (stop is not None and stop.requested):
+            for _, c, _ in ctrl_sub.drain():
+                done |= c.event == "done"
+            for _, m, _ in estop_sub.drain():
+                a.set_mode("estop", *self._where(last))
+            for _, m, _ in mode_sub.drain():
+                if m.target is None or m.target == me:
+                    a.set_mode(m.mode, *self._where(last))
+            got = state_sub.recv(timeout=0.05)
+            if got is None:
+                continue
+            state = got[1]
+            self._drain_plans(plan_subs)
+            if lockstep and state.k > 0:
+                self._wait_plans(plan_subs, state.k - 1, live)
+            out = a.tick(state)
+            if out.plan is not None:
+                plan_pub.put(out.plan)
+            cmd_pub.put(out.command)
+            last = state
+            if state.k % self.cfg.agent.status_every == 0:
+                status_pub.put(self._status(state, subs))
+        report_pub.wait_matching(1.0)
+        report_pub.put(self._report(subs))
+        time.sleep(0.1)
+        ready.undeclare()
+        token.undeclare()
+        return 0
+
+    @staticmethod
+    def _where(state: DroneState | None) -> tuple[float, np.ndarray]:
+        if state is None:
+            return 0.0, np.zeros(3)
+        return state.t, np.asarray(state.pos)
+
+    def _drain_plans(self, plan_subs) -> None:
+        for sub in plan_subs:
+            for _, p, _ in sub.drain():
+                self.agent.inbox.put(p)
+
+    def _wait_plans(self, plan_subs, seq: int, live) -> None:
+        deadline = time.monotonic() + self.cfg.agent.plan_wait_s
+        inbox = self.agent.inbox
+        while True:
+            alive = live.alive()
+            among = {j for j in inbox.neighbours if keys.alive(self.swarm, "agent", f"uav{j}") in alive}
+            if inbox.has_plans_upto(seq, among) or time.monotonic() > deadline:
+                return
+            time.sleep(0.0001)
+            self._drain_plans(plan_subs)
+
+    def _status(self, state: DroneState, subs) -> AgentStatus:
+        a = self.agent
+        return AgentStatus(header=Header(src=a.src, seq=state.k, stamp=state.t), uav=self.uav, k=state.k,
+                           t=state.t, mode=a.mode, tick_ms=float(a.tick_ms[-1]), deadline_misses=a.deadline_misses,
+                           solver_failures=a.ctrl.stats.failures, decode_errors=sum(s.decode_errors for s in subs),
+                           neighbours_stale=a.stale_now)
+
+    def _report(self, subs) -> AgentReport:
+        a = self.agent
+        links = []
+        for name, s in a.inbox.link_stats().items():
+            src, dst = name.split("->")
+            lat = [1e3 * v for v in s["latency_s"]]
+            links.append(LinkReport(src=int(src), dst=int(dst), sent=s["sent"], received=s["received"],
+                                    delivered=s["delivered"], dropped_injected=s["dropped_injected"],
+                                    lost_real=max(s["lost_real"], 0), latency_ms_median=_q(lat, 50),
+                                    latency_ms_p99=_q(lat, 99)))
+        st = a.ctrl.stats
+        return AgentReport(
+            header=Header(src=a.src, seq=0, stamp=0.0), uav=self.uav, pid=os.getpid(), ticks=len(a.tick_ms),
+            tick_ms_median=_q(a.tick_ms, 50), tick_ms_p99=_q(a.tick_ms, 99),
+            tick_ms_max=float(max(a.tick_ms)) if a.tick_ms else None,
+            solve_ms_median=_q(st.solve_ms, 50), solve_ms_p99=_q(st.solve_ms, 99),
+            deadline_misses=a.deadline_misses, solver_failures=st.failures, bad_inputs=st.bad_inputs,
+            rejected_plans=st.rejected_plans, stale_neighbour_ticks=st.stale_neighbours,
+            decode_errors=sum(s.decode_errors for s in subs), torch_loaded="torch" in sys.modules,
+            peak_rss_mb=_peak_rss_mb(), links=links)
+
+
+def _peak_rss_mb() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0

@@ -1,0 +1,219 @@
+"""Every message on the swarm bus.
+
+Frames and units everywhere: world ENU (x east, y north, z up), metres, seconds, m/s, m/s^2, newtons.
+Times ``t``/``t0`` are on the swarm clock (sim time in lockstep, wall time in realtime); ``header.stamp`` is
+the sender's clock at send time. Keys for each message are built in :mod:`bus_schemas.keys`.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from bus_schemas.base import (
+    MAX_ARRAY_SAMPLES,
+    FiniteFloat,
+    Header,
+    Message,
+    NonNegFloat,
+    Tick,
+    UavId,
+    Vec3,
+    Vec3Array,
+    WireModel,
+)
+
+Mode = Literal["idle", "fly", "land", "hold"]
+"""Modes a supervisor can request."""
+AgentMode = Literal["idle", "fly", "land", "hold", "estop"]
+"""Modes an agent can report (the requestable ones plus the latched ``estop``)."""
+Count = Annotated[int, Field(strict=True, ge=0)]
+
+
+class DroneState(Message):
+    """True state of UAV ``uav`` at tick ``k`` (time ``t``), published by the sim each control tick.
+
+    ``pos`` [m], ``vel`` [m/s], ``acc`` [m/s^2]: world ENU.
+    """
+
+    uav: UavId
+    k: Tick
+    t: FiniteFloat
+    pos: Vec3
+    vel: Vec3
+    acc: Vec3
+
+
+class Command(Message):
+    """Control input of UAV ``uav`` for tick ``k`` (time ``t`` of the state it answers).
+
+    ``force`` [N], world ENU, gravity NOT included (hover is ``(0, 0, m*g)``). ``status`` is the solver /
+    safety status (e.g. ``"ok"``, ``"fallback"``, ``"failed"``); ``solve_ms`` the solve wall time [ms].
+    """
+
+    uav: UavId
+    k: Tick
+    t: FiniteFloat
+    force: Vec3
+    status: Annotated[str, Field(min_length=1, max_length=32)]
+    solve_ms: NonNegFloat
+
+
+class PlanBroadcast(Message):
+    """Time-stamped predicted trajectory of UAV ``uav``: sample ``i`` is at absolute time ``t0 + i*dt``.
+
+    ``t0`` [s] swarm clock, ``dt`` [s] > 0; ``pos`` (T, 3) [m], ``vel`` (T, 3) [m/s], world ENU,
+    ``1 <= T <= MAX_ARRAY_SAMPLES``.
+    """
+
+    uav: UavId
+    t0: FiniteFloat
+    dt: Annotated[float, Field(strict=True, allow_inf_nan=False, gt=0.0)]
+    pos: Vec3Array
+    vel: Vec3Array
+
+    @model_validator(mode="after")
+    def _same_length(self) -> PlanBroadcast:
+        if len(self.pos) != len(self.vel):
+            raise ValueError(f"pos has {len(self.pos)} samples but vel has {len(self.vel)}")
+        return self
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples ``T``."""
+        return len(self.pos)
+
+    def to_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(t, pos, vel)``: absolute times (T,) [s], positions (T, 3) [m], velocities (T, 3) [m/s]."""
+        t = self.t0 + self.dt * np.arange(len(self.pos), dtype=np.float64)
+        return t, np.asarray(self.pos, dtype=np.float64), np.asarray(self.vel, dtype=np.float64)
+
+    @classmethod
+    def from_arrays(
+        cls, header: Header, uav: int, t0: float, dt: float, pos: np.ndarray, vel: np.ndarray
+    ) -> PlanBroadcast:
+        """Build from ``pos``/``vel`` arrays of shape (T, 3) (any float dtype)."""
+        p = np.asarray(pos, dtype=np.float64)
+        v = np.asarray(vel, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != 3 or v.shape != p.shape or not 1 <= p.shape[0] <= MAX_ARRAY_SAMPLES:
+            raise ValueError(f"pos/vel must both be (T, 3) with 1 <= T <= {MAX_ARRAY_SAMPLES}, "
+                             f"got {p.shape} and {v.shape}")
+        return cls(header=header, uav=uav, t0=float(t0), dt=float(dt),
+                   pos=[tuple(r) for r in p.tolist()], vel=[tuple(r) for r in v.tolist()])
+
+
+class AgentStatus(Message):
+    """Heartbeat of agent ``uav`` at tick ``k`` (time ``t``).
+
+    ``tick_ms`` last tick's wall time [ms]; counters are cumulative since the agent started;
+    ``neighbours_stale`` is the number of neighbours whose latest plan is stale right now.
+    """
+
+    uav: UavId
+    k: Tick
+    t: FiniteFloat
+    mode: AgentMode
+    tick_ms: NonNegFloat
+    deadline_misses: Count
+    solver_failures: Count
+    decode_errors: Count
+    neighbours_stale: Count
+
+
+class FormationMetrics(Message):
+    """Live metrics from the supervisor at swarm time ``t`` [s].
+
+    ``formation_err_m`` RMS of the formation constraint ``||p_i - p_j|| - d_ref_ij`` over pairs [m];
+    ``tracking_err_m`` RMS reference-tracking error over UAVs [m]; ``min_separation_m`` smallest pairwise
+    distance [m] (finite: with a single UAV publish a large sentinel, e.g. 1e6).
+    """
+
+    t: FiniteFloat
+    formation_err_m: NonNegFloat
+    tracking_err_m: NonNegFloat
+    min_separation_m: NonNegFloat
+
+
+class ModeRequest(Message):
+    """Ask UAV ``target`` (or every UAV when ``None``) to switch to ``mode``."""
+
+    target: UavId | None
+    mode: Mode
+
+
+class EStop(Message):
+    """Emergency stop for every UAV; latched by agents. ``reason`` is free text for the logs."""
+
+    reason: Annotated[str, Field(max_length=256)]
+
+
+class SimClock(Message):
+    """Lockstep clock tick from the sim: tick ``k`` starts at swarm time ``t`` [s]."""
+
+    k: Tick
+    t: FiniteFloat
+
+
+class RunControl(Message):
+    """Run life cycle from the sim: ``start`` (tick ``k`` = 0 about to be published) or ``done`` (last tick
+    ``k`` at time ``t`` [s]); ``pid`` is the sim's OS process id (for the launcher's logs)."""
+
+    event: Literal["start", "done"]
+    k: Tick
+    t: FiniteFloat
+    pid: Count
+
+
+OptMs = NonNegFloat | None
+
+
+class LinkReport(WireModel):
+    """Statistics of one incoming plan link ``src -> dst`` (UAV indices) over a run; not a message itself.
+
+    ``sent`` by the sender's sequence numbers, ``received`` off the bus, ``delivered`` through the link
+    emulator, ``dropped_injected`` by it, ``lost_real`` = sent - received; latencies [ms], None if empty.
+    """
+
+    src: UavId
+    dst: UavId
+    sent: Count
+    received: Count
+    delivered: Count
+    dropped_injected: Count
+    lost_real: Count
+    latency_ms_median: OptMs
+    latency_ms_p99: OptMs
+
+
+class AgentReport(Message):
+    """Final report of agent ``uav`` (OS process ``pid``) at the end of a run.
+
+    Timings [ms] are None when nothing was measured; counters are totals over the run; ``peak_rss_mb`` is
+    the process's peak resident memory [MiB]; ``links`` has one entry per incoming neighbour link.
+    """
+
+    uav: UavId
+    pid: Count
+    ticks: Count
+    tick_ms_median: OptMs
+    tick_ms_p99: OptMs
+    tick_ms_max: OptMs
+    solve_ms_median: OptMs
+    solve_ms_p99: OptMs
+    deadline_misses: Count
+    solver_failures: Count
+    bad_inputs: Count
+    rejected_plans: Count
+    stale_neighbour_ticks: Count
+    decode_errors: Count
+    torch_loaded: bool
+    peak_rss_mb: NonNegFloat
+    links: Annotated[list[LinkReport], Field(max_length=64)]
+
+
+ALL_MESSAGES: tuple[type[Message], ...] = (
+    DroneState, Command, PlanBroadcast, AgentStatus, FormationMetrics, ModeRequest, EStop, SimClock,
+    RunControl, AgentReport,
+)

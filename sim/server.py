@@ -1,0 +1,98 @@
+"""The simulator process: owns time and the true dynamics of all M UAVs; publishes states, takes commands.
+
+Start-up: declares its liveliness token, then waits (``sim.startup_timeout_s``) until the supervisor and
+every agent have declared their *ready* tokens, so no tick-0 message is lost.
+
+Lockstep: tick k+1 starts once a command for tick k has arrived from every live agent, or after
+``sim.lockstep_timeout_s`` of wall time, in which case the missing UAVs keep their last command (counted).
+Realtime: ticks follow the wall clock (``Rate``); each tick applies the newest command of each UAV.
+At the end it publishes ``RunControl(done)`` and exits.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+from bus_schemas import Command, DroneState, Header, RunControl, SimClock, keys
+from sim.core import Simulator
+from swarmrt.bus import Bus
+from swarmrt.clock import Rate
+from swarmrt.config import RunConfig
+
+
+def wait_ready(bus: Bus, swarm: str, n_uav: int, timeout: float, stop=None) -> None:
+    """Blocks until the supervisor and all agents are ready; raises TimeoutError naming who is missing."""
+    live = bus.liveliness(keys.all_alive(swarm))
+    want = {keys.alive(swarm, "ready", f"uav{i}") for i in range(n_uav)} | {keys.alive(swarm, "ready", "supervisor")}
+    deadline = time.monotonic() + timeout
+    while not want <= (have := live.alive()):
+        if time.monotonic() > deadline or (stop is not None and stop.requested):
+            missing = sorted(k.rsplit("/", 1)[-1] for k in want - have)
+            raise TimeoutError(f"not ready after {timeout:.0f} s: {', '.join(missing)}")
+        time.sleep(0.005)
+    live.close()
+
+
+class SimServer:
+    def __init__(self, cfg: RunConfig, bus: Bus) -> None:
+        self.cfg, self.bus = cfg, bus
+        self.sim = Simulator(cfg)
+        self.swarm = cfg.swarm
+        self.held = 0
+
+    def run(self, stop=None) -> int:
+        cfg, bus, sim, M = self.cfg, self.bus, self.sim, self.sim.n_uav
+        token = bus.declare_token(keys.alive(self.swarm, "sim", "sim"))
+        state_pubs = [bus.publisher(keys.state(self.swarm, i), block=True) for i in range(M)]
+        clock_pub = bus.publisher(keys.clock(self.swarm), block=True)
+        ctrl_pub = bus.publisher(keys.control(self.swarm), block=True)
+        cmds = bus.subscribe(keys.all_cmds(self.swarm), Command, capacity=64 * M)
+        agents = bus.liveliness(keys.all_alive(self.swarm, "agent"))
+        wait_ready(bus, self.swarm, M, cfg.sim.startup_timeout_s, stop)
+        ctrl_pub.put(RunControl(header=Header(src="sim", seq=0, stamp=sim.t), event="start", k=0, t=sim.t,
+                                pid=os.getpid()))
+        lockstep = cfg.clock == "lockstep"
+        rate = None if lockstep else Rate(cfg.nmpc.dt)
+        latest: dict[int, Command] = {}
+        for k in range(cfg.steps):
+            if stop is not None and stop.requested:
+                break
+            for i, s in enumerate(sim.states()):
+                state_pubs[i].put(s)
+            clock_pub.put(SimClock(header=Header(src="sim", seq=k, stamp=sim.t), k=k, t=sim.t))
+            if lockstep:
+                got = self._collect(cmds, k, agents, cfg.sim.lockstep_timeout_s)
+            else:
+                rate.sleep()
+                for _, c, _ in cmds.drain():
+                    latest[c.uav] = c
+                got = dict(latest)
+            sim.step(got)
+        ctrl_pub.put(RunControl(header=Header(src="sim", seq=1, stamp=sim.t), event="done", k=sim.k, t=sim.t,
+                                pid=os.getpid()))
+        time.sleep(0.2)  # let 'done' reach everyone before the session closes
+        token.undeclare()
+        self.held = sim.held
+        if cmds.decode_errors:
+            print(f"sim: dropped {cmds.decode_errors} malformed commands", file=sys.stderr)
+        return 0
+
+    def _collect(self, cmds, k: int, agents, timeout: float) -> dict[int, Command]:
+        """Commands for tick k from every live agent, or whatever arrived before the timeout."""
+        got: dict[int, Command] = {}
+        deadline = time.monotonic() + timeout
+        M = self.sim.n_uav
+        while True:
+            for _, c, _ in cmds.drain():
+                if c.k == k and 0 <= c.uav < M:
+                    got[c.uav] = c
+            if len(got) == M:
+                return got
+            live = {int(key.rsplit("/uav", 1)[-1]) for key in agents.alive() if "/uav" in key}
+            if live and live <= set(got):
+                return got
+            if time.monotonic() > deadline:
+                return got
+            time.sleep(0.0001)

@@ -1,0 +1,130 @@
+"""Supervisor (ground-station) process: subscribes to everything, computes formation metrics live, prints a
+status line, and at the end writes the run folder (``metrics.json``, ``ticks.csv``, plots).
+
+It declares its *ready* token only after all its subscriptions exist, and the sim waits for it, so it
+sees tick 0. The run ends when the sim publishes ``RunControl(done)`` and every agent's final report has
+arrived (or ``supervisor.final_timeout_s`` passed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bus_schemas import (AgentReport, AgentStatus, DroneState, FormationMetrics, Header, RunControl, keys)
+from swarmrt.bus import Bus
+from swarmrt.config import RunConfig
+from swarmrt.metrics import LiveMetrics
+from swarmrt.procargs import ProcessArgs, Stop, add_common, die_with_parent, resolve
+from swarmrt.report import assemble, formation_metrics
+from swarmrt.runlog import write_run_folder
+
+
+class Supervisor:
+    def __init__(self, cfg: RunConfig, bus: Bus, out_dir: Path) -> None:
+        self.cfg, self.bus, self.out = cfg, bus, Path(out_dir)
+        self.scenario = cfg.build_scenario()
+        self.M, self.K = self.scenario.n_uav, cfg.steps
+        self.pos = np.full((self.K + 1, self.M, 3), np.nan)
+        self.t = np.full(self.K + 1, np.nan)
+        self.reports: dict[int, AgentReport] = {}
+        self.statuses: dict[int, AgentStatus] = {}
+        self.sim_pid: int | None = None
+
+    def run(self, stop=None) -> int:
+        bus, sw = self.bus, self.cfg.swarm
+        states = bus.subscribe(keys.all_states(sw), DroneState, capacity=64 * self.M)
+        status = bus.subscribe(keys.all_statuses(sw), AgentStatus, capacity=16 * self.M)
+        reports = bus.subscribe(keys.all_reports(sw), AgentReport, capacity=2 * self.M)
+        control = bus.subscribe(keys.control(sw), RunControl, capacity=8)
+        metrics_pub = bus.publisher(keys.metrics(sw))
+        subs = [states, status, reports, control]
+        token = bus.declare_token(keys.alive(sw, "supervisor", "supervisor"))
+        ready = bus.declare_token(keys.alive(sw, "ready", "supervisor"))
+        d_ref = self.scenario.reference.d_ref()
+        live = LiveMetrics(d_ref, skip=int(round(1.0 / self.cfg.nmpc.dt)))
+        wall0, next_print, next_k, done_at = time.monotonic(), 0.0, 0, None
+        while not (stop is not None and stop.requested):
+            for _, s, _ in states.drain():
+                if 0 <= s.k <= self.K and 0 <= s.uav < self.M:
+                    self.pos[s.k, s.uav], self.t[s.k] = s.pos, s.t
+            while next_k <= self.K and np.all(np.isfinite(self.pos[next_k])):
+                tk = self.t[next_k]
+                live.update(tk, self.pos[next_k], self._ref(np.array([tk]))[0])
+                next_k += 1
+            for _, st, _ in status.drain():
+                self.statuses[st.uav] = st
+            for _, r, _ in reports.drain():
+                self.reports[r.uav] = r
+            for _, c, _ in control.drain():
+                self.sim_pid = c.pid
+                if c.event == "done":
+                    done_at = time.monotonic()
+            now = time.monotonic()
+            if now >= next_print and live.ticks:
+                next_print = now + self.cfg.supervisor.print_every_s
+                print(f"[supervisor] {live.status_line()}", flush=True)
+                snap = live.snapshot()
+                if all(np.isfinite([snap["formation_err_now"], snap["tracking_err_now"], snap["min_sep"]])):
+                    metrics_pub.put(FormationMetrics(
+                        header=Header(src="supervisor", seq=live.ticks, stamp=float(snap["t"])), t=float(snap["t"]),
+                        formation_err_m=float(snap["formation_err_now"]),
+                        tracking_err_m=float(snap["tracking_err_now"]), min_separation_m=float(snap["min_sep"])))
+            if done_at is not None and (len(self.reports) == self.M
+                                        or now - done_at > self.cfg.supervisor.final_timeout_s):
+                break
+            time.sleep(0.002)
+        for _, s, _ in states.drain():
+            if 0 <= s.k <= self.K and 0 <= s.uav < self.M:
+                self.pos[s.k, s.uav], self.t[s.k] = s.pos, s.t
+        decode = sum(s.decode_errors for s in subs)
+        self._write(decode, time.monotonic() - wall0)
+        ready.undeclare()
+        token.undeclare()
+        missing = sorted(set(range(self.M)) - set(self.reports))
+        if missing:
+            print(f"[supervisor] no final report from UAV(s) {missing}", file=sys.stderr)
+        return 0 if not missing and done_at is not None else 4
+
+    def _ref(self, times: np.ndarray) -> np.ndarray:
+        """Reference positions (K, M, 3) at ``times``."""
+        return self.scenario.reference.ref_all(times)[0]
+
+    def _write(self, decode_errors: int, wall_s: float) -> None:
+        ok = np.all(np.isfinite(self.pos), axis=(1, 2))
+        t, pos = self.t[ok], self.pos[ok]
+        ref = self._ref(t)
+        d_ref = self.scenario.reference.d_ref()
+        form = formation_metrics(t, pos, ref, d_ref, self.cfg.nmpc.dt)
+        procs = [{"role": "supervisor", "id": "supervisor", "pid": os.getpid()}]
+        if self.sim_pid is not None:
+            procs.append({"role": "sim", "id": "sim", "pid": self.sim_pid})
+        procs += [{"role": "agent", "id": uav, "pid": r.pid} for uav, r in sorted(self.reports.items())]
+        metrics = assemble(form, self.cfg.nmpc.d_min, self.reports, procs,
+                           float(t[-1]) if t.size else 0.0, wall_s, decode_errors,
+                           extra={"ticks_recorded": int(ok.sum()), "clock": self.cfg.clock})
+        write_run_folder(self.out, t=t, pos=pos, ref=ref, pairs=None, d_ref=d_ref, metrics=metrics,
+                         d_min=self.cfg.nmpc.d_min)
+        print(f"[supervisor] wrote {self.out}/metrics.json: formation RMSE {form['formation_rmse_m']:.4f} m, "
+              f"tracking RMSE {form['tracking_rmse_m']:.4f} m, min separation {form['min_separation_m']:.3f} m",
+              flush=True)
+
+
+def main(pa: ProcessArgs, out: Path) -> int:
+    stop = Stop()
+    with Bus(pa.bus) as bus:
+        return Supervisor(pa.cfg, bus, out).run(stop)
+
+
+if __name__ == "__main__":
+    die_with_parent()
+    parser = argparse.ArgumentParser(prog="python -m swarmrt.supervisor", description="swarmrt supervisor")
+    add_common(parser)
+    parser.add_argument("--out", type=Path, required=True, help="run folder to write")
+    ns = parser.parse_args()
+    sys.exit(main(resolve(ns), ns.out))
