@@ -21,6 +21,7 @@ from swarmrt.trajectory import Trajectory4D
 
 KIND = "PlanBroadcast"
 HISTORY = 8
+MAX_EXTRAPOLATION_S = 1.0  # a silent neighbour's predicted position stops moving 1 s after its last plan
 
 
 class PlanInbox:
@@ -62,7 +63,8 @@ class PlanInbox:
 
     def neighbour_inputs(self, t: float, d_ref: np.ndarray, predictor) -> list[NeighbourInput]:
         """One :class:`NeighbourInput` per neighbour heard from: its latest plan and, as last known
-        position, the predictor's forecast at ``t`` from the plans' first samples."""
+        position, the predictor's forecast at ``t`` from the plans' first samples (extrapolated at most
+        ``MAX_EXTRAPOLATION_S`` past the last one)."""
         out = []
         for j in self.neighbours:
             m = self.latest.get(j)
@@ -70,8 +72,9 @@ class PlanInbox:
                 continue
             tt, pos, vel = m.to_arrays()
             hist = self.history[j]
-            last = predictor.predict(np.array([h[0] for h in hist]), np.stack([h[1] for h in hist]),
-                                     np.array([t]))[0]
+            t_hist = np.array([h[0] for h in hist])
+            t_query = min(t, t_hist[-1] + MAX_EXTRAPOLATION_S)
+            last = predictor.predict(t_hist, np.stack([h[1] for h in hist]), np.array([t_query]))[0]
             d = float(d_ref[self.me, j])
             out.append(NeighbourInput(j, Trajectory4D(tt, pos, vel), d if d > 0 else None, last, t))
         return out

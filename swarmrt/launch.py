@@ -56,6 +56,7 @@ class Launcher:
     def __init__(self, cfg: RunConfig, out: Path, quiet: bool = False) -> None:
         self.cfg, self.out, self.quiet = cfg, Path(out), quiet
         self.children: list[Child] = []
+        self.ports: dict[str, int] = {}  # child name -> its loopback listen port
 
     def _spawn(self, name: str, role: str, module: str, extra: list[str], port: int, earlier: list[int],
                cfg_path: Path, epoch: float) -> None:
@@ -64,6 +65,7 @@ class Launcher:
         for p in earlier:
             cmd += ["--connect", f"tcp/127.0.0.1:{p}"]
         cmd += extra
+        self.ports[name] = port
         log = self.out / "logs" / f"{name}.log"
         fh = open(log, "wb")
         env = dict(os.environ, PYTHONUNBUFFERED="1")

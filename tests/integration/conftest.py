@@ -1,0 +1,51 @@
+"""Fixtures that run the real processes (sim, agents, supervisor) over zenoh on loopback.
+
+Every launcher is stopped in a finalizer, so no process outlives a test, even a failing one.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from swarmrt.config import load_config
+from swarmrt.launch import Launcher
+
+BASE = [
+    "duration_s=6.0", "scenario.name=triangle-circle", "scenario.params.d_ref=1.5", "scenario.params.speed=2.0",
+    "scenario.params.radius=6.0", "supervisor.print_every_s=0.5",
+]
+
+
+def children_alive(launcher: Launcher) -> list[int]:
+    return [c.proc.pid for c in launcher.children if c.proc.poll() is None]
+
+
+def pid_exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return Path(f"/proc/{pid}").exists() and "zombie" not in Path(f"/proc/{pid}/status").read_text().lower()
+
+
+@pytest.fixture
+def launch(tmp_path):
+    """``launch(*overrides, start=True) -> (launcher, cfg, out)``; every launcher is torn down at the end."""
+    made: list[Launcher] = []
+
+    def make(*overrides: str, start: bool = True):
+        cfg = load_config(None, [*BASE, *overrides])
+        out = tmp_path / f"run{len(made)}"
+        launcher = Launcher(cfg, out)
+        made.append(launcher)
+        if start:
+            launcher.start()
+        return launcher, cfg, out
+
+    yield make
+    for launcher in made:
+        launcher.stop(grace_s=3.0)
+        assert not children_alive(launcher), "orphan processes after the test"

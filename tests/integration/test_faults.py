@@ -1,0 +1,106 @@
+"""Process faults: a crashed child, Ctrl-C/SIGTERM, a dead neighbour, garbage on the bus, a bad config."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from bus_schemas import keys
+from swarmrt.bus import Bus, loopback_config
+from swarmrt.launch import free_ports
+
+from .conftest import children_alive, pid_exists
+
+pytestmark = pytest.mark.integration
+
+
+def wait_for(pred, timeout: float, what: str) -> None:
+    deadline = time.monotonic() + timeout
+    while not pred():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.05)
+
+
+def _ticks_logged(out) -> bool:
+    log = out / "logs" / "supervisor.log"
+    return log.exists() and "[supervisor] t=" in log.read_text()
+
+
+def test_crashed_child_fails_the_run_with_its_name_and_log_tail(launch, capsys):
+    launcher, _, out = launch("duration_s=30")
+    wait_for(lambda: _ticks_logged(out), 60, "the run to start")
+    victim = next(c for c in launcher.children if c.name == "agent1")
+    victim.proc.send_signal(signal.SIGKILL)
+    assert launcher.wait() == 1
+    err = capsys.readouterr().err
+    assert "agent1" in err and f"pid {victim.proc.pid}" in err and "last lines of" in err
+    assert not children_alive(launcher)
+
+
+def test_sigterm_to_swarmrt_run_leaves_no_orphans(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "swarmrt.cli", "demo", "--out", str(out), "--set",
+                             "duration_s=60"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        wait_for(lambda: _ticks_logged(out), 60, "the run to start")
+        kids = [int(p) for p in subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True)
+                .stdout.split() if int(p) != proc.pid]
+        assert len(kids) >= 5
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 130
+        wait_for(lambda: not any(pid_exists(p) for p in kids), 10, "children to exit")
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        subprocess.run(["pkill", "-9", "-f", str(out)])
+
+
+def test_dead_neighbour_others_keep_flying_safely(launch):
+    launcher, cfg, out = launch("duration_s=8")
+    wait_for(lambda: _ticks_logged(out), 60, "the run to start")
+    time.sleep(1.0)
+    dead = next(c for c in launcher.children if c.name == "agent2")
+    dead.proc.kill()
+    rest = [c for c in launcher.children if c.name != "agent2"]
+    for c in rest:
+        c.proc.wait(timeout=120)
+    rc = {c.name: c.proc.returncode for c in rest}
+    assert rc["sim"] == 0 and rc["agent0"] == 0 and rc["agent1"] == 0
+    assert rc["supervisor"] == 4  # it wrote the run folder but reports the missing final report
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["per_uav"]) == {"0", "1"}
+    for uav in ("0", "1"):
+        assert m["per_uav"][uav]["stale_neighbour_ticks"] > 0  # UAV 2 went silent: stale fallback used
+        assert m["per_uav"][uav]["solver_failures"] == 0
+    assert m["min_separation_m"] >= cfg.nmpc.d_min
+
+
+def test_garbage_on_the_bus_is_counted_and_dropped(launch):
+    port = free_ports(1)[0]
+    launcher, cfg, out = launch("duration_s=6", start=False)
+    launcher.start()
+    wait_for(lambda: _ticks_logged(out), 60, "the run to start")
+    with Bus(loopback_config(port, [launcher.ports["supervisor"]])) as bus:
+        time.sleep(0.5)
+        for _ in range(20):
+            bus.put_raw(keys.plan(cfg.swarm, 1), b"\x93garbage")
+            bus.put_raw(keys.state(cfg.swarm, 0), b"\xc1")
+            time.sleep(0.02)
+        assert launcher.wait() == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["decode_errors"] >= 20  # agents 0 and 2 subscribe to UAV 1's plans, the supervisor to states
+    assert m["formation_rmse_m"] <= 0.10
+
+
+def test_bad_config_names_the_key(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("nmpc:\n  horizon: 100\nlinks:\n  default: {loss: 0.1, dealy_ms: 5}\n")
+    r = subprocess.run([sys.executable, "-m", "swarmrt.cli", "run", str(bad)], capture_output=True, text=True)
+    assert r.returncode == 2
+    assert "nmpc.horizon" in r.stderr and "links.default.dealy_ms" in r.stderr
