@@ -47,13 +47,14 @@ def save_figure(fig: Figure, path: PathLike, dpi: int = DPI) -> Path:
 
 
 def plot_trajectories_3d(pos: np.ndarray, ref: np.ndarray | None, path: PathLike) -> Path:
-    """3-D trajectory of each UAV (solid), its reference (thin dotted) and its shadow on the plane
-    ``z = min z`` (dashed, faint), with start (o) and end (^) markers."""
+    """3-D trajectory of each UAV (solid), its reference (thin dotted) and its shadow on the ground
+    ``z = min(0, min z)`` (dashed, faint), with start (o) and end (^) markers; z axis from the ground up."""
     pos = np.asarray(pos, dtype=float)
     ref = None if ref is None else np.asarray(ref, dtype=float)
     m = pos.shape[1]
     z_all = pos[..., 2] if ref is None else np.concatenate([pos[..., 2], ref[..., 2]])
-    z0 = float(np.nanmin(z_all)) if np.isfinite(z_all).any() else 0.0
+    z0 = min(0.0, float(np.nanmin(z_all))) if np.isfinite(z_all).any() else 0.0
+    z1 = float(np.nanmax(z_all)) if np.isfinite(z_all).any() else 1.0
     fig = _new_figure((7.0, 5.6))
     ax = fig.add_subplot(projection="3d")
     for i, c in enumerate(_colors(m)):
@@ -72,6 +73,7 @@ def plot_trajectories_3d(pos: np.ndarray, ref: np.ndarray | None, path: PathLike
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
+    ax.set_zlim(z0, max(z1 * 1.15, z0 + 1.0))
     ax.legend(loc="upper left", fontsize=8, ncols=2)
     return save_figure(fig, path)
 
