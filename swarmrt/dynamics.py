@@ -58,6 +58,24 @@ def zoh_matrices(dt: float) -> tuple[np.ndarray, np.ndarray]:
     return ad, bd
 
 
+def lifted_zoh(dt: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Lifted exact-ZOH rollout over n steps: ``x = Phi x0 + Gamma a`` with x the stacked states x_0..x_n
+    ((n+1)*6,), a the stacked accelerations a_0..a_{n-1} (n*3,); Phi ((n+1)*6, 6), Gamma ((n+1)*6, n*3)."""
+    ad, bd = zoh_matrices(dt)
+    phi = np.zeros(((n + 1) * NX, NX))
+    gamma = np.zeros(((n + 1) * NX, n * NU))
+    p = np.eye(NX)
+    for k in range(n + 1):
+        phi[k * NX:(k + 1) * NX] = p
+        p = ad @ p
+    for j in range(n):  # effect of a_j on x_k, k > j: Ad^(k-1-j) Bd
+        blk = bd
+        for k in range(j + 1, n + 1):
+            gamma[k * NX:(k + 1) * NX, j * NU:(j + 1) * NU] = blk
+            blk = ad @ blk
+    return phi, gamma
+
+
 # ---------------------------------------------------------------- numpy twin
 
 

@@ -20,7 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
-from swarmrt.dynamics import NU, NX, PointMassParams, step_np
+from swarmrt.dynamics import NU, NX, PointMassParams, lifted_zoh
 from swarmrt.neighbours import AlignedNeighbour, NeighbourInput, align_neighbour, select_slots
 from swarmrt.nmpc.config import NmpcConfig
 from swarmrt.nmpc.problem import build_expressions, variable_bounds
@@ -66,6 +66,7 @@ class NmpcController:
         self.solver = make_solver(cfg, self.ocp)
         self.u_min, self.u_max = np.array(cfg.u_min), np.array(cfg.u_max)
         self.stats = ControllerStats()
+        self._phi, self._gamma = lifted_zoh(cfg.dt, cfg.horizon)
         self._prev: NmpcResult | None = None
         self._w: np.ndarray | None = None
         self._lam: np.ndarray | None = None
@@ -181,11 +182,13 @@ class NmpcController:
         else:
             us = np.tile(self.params.hover_force(), (N, 1)) + d
             ss = np.zeros((N, lay.ns))
-        xs = np.empty((N + 1, NX))
-        xs[0] = x0
-        for k in range(N):
-            xs[k + 1] = step_np(self.params, xs[k], us[k], d[k], self.cfg.dt)
-        return lay.join_w(xs, us, ss)
+        return lay.join_w(self._rollout(x0, us, d), us, ss)
+
+    def _rollout(self, x0: np.ndarray, us: np.ndarray, d: np.ndarray) -> np.ndarray:
+        """States (N+1, 6) of the exact-ZOH model from x0 (6,) under forces us (N, 3), residual d (N, 3):
+        the lifted form x = Phi x0 + Gamma a of the linear dynamics, a the (N, 3) accelerations."""
+        a = (us - d) / self.params.mass + self.params.gravity
+        return (self._phi @ x0 + self._gamma @ a.ravel()).reshape(self.N + 1, NX)
 
     def _fallback(self, t, d, status: str | None, detail: str) -> NmpcResult:
         """Shifted previous plan if one covers ``t``, else hover; forces clipped to the bounds."""

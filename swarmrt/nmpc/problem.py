@@ -31,6 +31,7 @@ so positions 1..N are all covered. With ``w_s1`` above the largest multiplier th
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 import numpy as np
@@ -72,18 +73,27 @@ class OcpLayout:
         s = k * (NX + self.nz) + NX
         return slice(s, s + self.nz)
 
+    @cached_property
+    def x_idx(self) -> np.ndarray:
+        """(N+1, 6) positions of the states in w."""
+        return np.array([np.arange(self.x_index(k).start, self.x_index(k).stop) for k in range(self.N + 1)])
+
+    @cached_property
+    def z_idx(self) -> np.ndarray:
+        """(N, nz) positions of the stage inputs [u, s] in w."""
+        return np.array([np.arange(self.z_index(k).start, self.z_index(k).stop) for k in range(self.N)],
+                        dtype=int).reshape(self.N, self.nz)
+
     def split_w(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """w (nw,) -> states (N+1, 6), forces (N, 3), slacks (N, ns)."""
-        xs = np.stack([w[self.x_index(k)] for k in range(self.N + 1)])
-        zs = np.stack([w[self.z_index(k)] for k in range(self.N)]) if self.N else np.zeros((0, self.nz))
-        return xs, zs[:, :NU], zs[:, NU:]
+        zs = w[self.z_idx]
+        return w[self.x_idx], zs[:, :NU], zs[:, NU:]
 
     def join_w(self, xs: np.ndarray, us: np.ndarray, ss: np.ndarray) -> np.ndarray:
         w = np.empty(self.nw)
-        for k in range(self.N):
-            w[self.x_index(k)] = xs[k]
-            w[self.z_index(k)] = np.concatenate([us[k], ss[k]])
-        w[self.x_index(self.N)] = xs[self.N]
+        w[self.x_idx] = xs
+        w[self.z_idx[:, :NU]] = us
+        w[self.z_idx[:, NU:]] = ss
         return w
 
     def pack_p(self, x_ref, u_ff, delta, p_nb, d_ref, d_sep, m_form, m_sep) -> np.ndarray:

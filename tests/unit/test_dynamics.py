@@ -48,3 +48,19 @@ def test_bad_params_are_rejected():
 def test_symbolic_step_is_casadi_function():
     f = step_function(PointMassParams(), 0.05)
     assert isinstance(f, ca.Function) and f.name_in() == ["x", "u", "delta"]
+
+
+def test_lifted_rollout_equals_stepping():
+    from swarmrt.dynamics import lifted_zoh
+
+    p, dt, n = PointMassParams(mass=1.4), 0.05, 7
+    rng = np.random.default_rng(2)
+    x0, u, d = rng.normal(size=6), rng.normal(size=(n, 3)) * 4, rng.normal(size=(n, 3))
+    phi, gamma = lifted_zoh(dt, n)
+    a = (u - d) / p.mass + p.gravity
+    xs = (phi @ x0 + gamma @ a.ravel()).reshape(n + 1, 6)
+    x = x0
+    for k in range(n):
+        np.testing.assert_allclose(xs[k], x, atol=1e-12)
+        x = step_np(p, x, u[k], d[k], dt)
+    np.testing.assert_allclose(xs[n], x, atol=1e-12)

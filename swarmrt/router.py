@@ -1,0 +1,61 @@
+"""Ground-station zenoh router: ``python -m swarmrt.router --zenoh-config deploy/zenoh/router.json5``.
+
+A Python zenoh session opened in ``mode: "router"`` routes for the drones' client sessions (no ``zenohd``
+is needed). The process declares the liveliness token ``keys.alive(swarm, "router", "router")`` so any
+process can see that the router is up, prints one line, and runs until SIGINT/SIGTERM, then closes the
+session and exits 0.
+
+``--listen tcp/127.0.0.1:PORT`` (repeatable) opens a router on those endpoints without a file (tests); with
+both, the file is the base and ``--listen`` replaces its ``listen/endpoints``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from bus_schemas import keys
+from swarmrt.bus import Bus, BusConfig
+from swarmrt.procargs import Stop
+
+
+def router_config(zenoh_config: str | None = None, listen: list[str] | None = None) -> BusConfig:
+    """BusConfig of the router: the JSON5 file (mode taken from it) and/or explicit listen endpoints."""
+    if zenoh_config is None and not listen:
+        raise ValueError("give --zenoh-config FILE and/or --listen ENDPOINT")
+    if zenoh_config is None:
+        return BusConfig(mode="router", listen=list(listen or []), multicast_scouting=False)
+    if listen:
+        return BusConfig(config_file=zenoh_config, listen=list(listen))
+    return BusConfig(config_file=zenoh_config)
+
+
+def main(bus_cfg: BusConfig, swarm: str = "default", poll_s: float = 0.1) -> int:
+    """Run the router until SIGINT/SIGTERM; returns the exit code (0)."""
+    stop = Stop()
+    token_key = keys.alive(swarm, "router", "router")
+    with Bus(bus_cfg) as bus:
+        token = bus.declare_token(token_key)
+        where = bus_cfg.listen or [f"see {bus_cfg.config_file}"]
+        print(f"swarmrt router up: swarm={swarm} listen={','.join(where)} token={token_key}", flush=True)
+        while not stop.requested:
+            time.sleep(poll_s)
+        token.undeclare()
+    print("swarmrt router: stopped", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(prog="python -m swarmrt.router",
+                                     description="ground-station zenoh router for a swarmrt deployment")
+    parser.add_argument("--zenoh-config", default=None, help="router JSON5 (e.g. deploy/zenoh/router.json5)")
+    parser.add_argument("--listen", action="append", default=[], help="endpoint, e.g. tcp/0.0.0.0:7447")
+    parser.add_argument("--swarm", default="default", help="swarm id of the liveliness token")
+    ns = parser.parse_args()
+    try:
+        cfg = router_config(ns.zenoh_config, ns.listen)
+        keys.swarm_prefix(ns.swarm)
+    except ValueError as exc:
+        parser.error(str(exc))
+    sys.exit(main(cfg, ns.swarm))
