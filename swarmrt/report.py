@@ -47,6 +47,7 @@ def assemble(form: dict, d_min: float, reports: dict[int, Any], processes: list[
             "solve_ms": {"median": r.solve_ms_median, "p99": r.solve_ms_p99},
             "deadline_misses": r.deadline_misses, "solver_failures": r.solver_failures,
             "stale_neighbour_ticks": r.stale_neighbour_ticks, "rejected_plans": r.rejected_plans,
+            "decode_errors": r.decode_errors,
             "ticks": r.ticks, "torch_loaded": r.torch_loaded, "peak_rss_mb": r.peak_rss_mb,
         }
         ticks += r.ticks

@@ -100,7 +100,7 @@ class NmpcController:
         w0 = self._warm_start(t, x0, d)
         tic = time.perf_counter()
         try:
-            out = self.solver.solve(w0, P, lbw, ubw, self._lam)
+            out = self.solver.solve(w0, P, lbw, ubw, self._shifted_duals(t))
         except RuntimeError as exc:  # a CasADi plugin exception must not kill the agent
             out = None
             detail = f"solver exception: {exc}"
@@ -183,6 +183,17 @@ class NmpcController:
             us = np.tile(self.params.hover_force(), (N, 1)) + d
             ss = np.zeros((N, lay.ns))
         return lay.join_w(self._rollout(x0, us, d), us, ss)
+
+    def _shifted_duals(self, t: float) -> np.ndarray | None:
+        """Previous constraint multipliers shifted by the ticks elapsed (stage blocks of 6 + n_nb rows,
+        the last block repeated); used by solvers that take a dual warm start (ipopt)."""
+        if self._lam is None or self._prev is None:
+            return None
+        shift = int(round((t - self._prev.t0) / self.cfg.dt))
+        if not 0 <= shift < self.N:
+            return None
+        blocks = self._lam.reshape(self.N, -1)
+        return np.vstack([blocks[shift:], np.repeat(blocks[-1:], shift, axis=0)]).ravel()
 
     def _rollout(self, x0: np.ndarray, us: np.ndarray, d: np.ndarray) -> np.ndarray:
         """States (N+1, 6) of the exact-ZOH model from x0 (6,) under forces us (N, 3), residual d (N, 3):

@@ -94,7 +94,10 @@ def test_garbage_on_the_bus_is_counted_and_dropped(launch):
             time.sleep(0.02)
         assert launcher.wait() == 0
     m = json.loads((out / "metrics.json").read_text())
-    assert m["decode_errors"] >= 20  # agents 0 and 2 subscribe to UAV 1's plans, the supervisor to states
+    # agents 0 and 2 subscribe to UAV 1's plans, agent 0 and the supervisor to UAV 0's state
+    assert m["per_uav"]["0"]["decode_errors"] >= 40 and m["per_uav"]["2"]["decode_errors"] >= 20
+    assert m["per_uav"]["1"]["decode_errors"] == 0
+    assert m["decode_errors"] >= 80
     assert m["formation_rmse_m"] <= 0.10
 
 

@@ -1,0 +1,44 @@
+"""E-stop over the bus, and the realtime clock mode, with the real processes."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from bus_schemas import EStop, Header, keys
+from swarmrt.bus import Bus, loopback_config
+from swarmrt.launch import free_ports
+from swarmrt.runlog import read_ticks_csv
+
+from .test_faults import _ticks_logged, wait_for
+
+pytestmark = pytest.mark.integration
+
+
+def test_estop_latches_every_agent_into_hover(launch):
+    launcher, cfg, out = launch("duration_s=30")
+    wait_for(lambda: _ticks_logged(out), 60, "the run to start")
+    with Bus(loopback_config(free_ports(1)[0], [launcher.ports["supervisor"]])) as bus:
+        pub = bus.publisher(keys.estop(cfg.swarm), block=True)
+        assert pub.wait_matching(5.0)
+        pub.put(EStop(header=Header(src="test", seq=0, stamp=0.0), reason="integration test"))
+        assert launcher.wait() == 0
+    ticks = read_ticks_csv(out / "ticks.csv")
+    speed = np.linalg.norm(np.diff(ticks.pos, axis=0), axis=-1) / cfg.nmpc.dt  # (K-1, M)
+    assert speed[:3].mean() > 1.5  # flying the 2 m/s circle at the start
+    assert speed[-20:].max() < 0.1  # hovering at the end, while the reference kept moving
+    track = np.linalg.norm(ticks.pos - ticks.ref, axis=-1)
+    assert track[-1].min() > 1.0
+
+
+def test_realtime_clock_runs_on_the_wall_clock(launch):
+    launcher, cfg, out = launch("clock=realtime", "duration_s=3", "links.default.loss=0.1")
+    t0 = time.monotonic()
+    assert launcher.wait() == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert time.monotonic() - t0 >= cfg.duration_s  # paced by the wall clock
+    assert m["wall_time_s"] >= 0.9 * cfg.duration_s
+    assert m["formation_rmse_m"] <= 0.10 and m["min_separation_m"] >= m["d_min_m"]
