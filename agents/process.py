@@ -25,6 +25,9 @@ from swarmrt.bus import Bus
 from swarmrt.config import RunConfig
 
 
+POLL_S = 0.0005  # wait loops sleep this long between polls: 30 idle agents must not eat the CPU
+
+
 def _q(x: list[float], q: float) -> float | None:
     return float(np.percentile(x, q)) if len(x) else None
 
@@ -64,7 +67,7 @@ class AgentProcess:
             for _, m, _ in mode_sub.drain():
                 if m.target is None or m.target == me:
                     a.set_mode(m.mode, *self._where(last))
-            got = state_sub.recv(timeout=0.05)
+            got = state_sub.recv(timeout=0.05, poll_s=POLL_S)
             if got is None:
                 continue
             state = got[1]
@@ -99,13 +102,17 @@ class AgentProcess:
     def _wait_plans(self, plan_subs, seq: int, live) -> None:
         deadline = time.monotonic() + self.cfg.agent.plan_wait_s
         inbox = self.agent.inbox
+        names = {j: keys.alive(self.swarm, "agent", f"uav{j}") for j in inbox.neighbours}
+        n = 0
         while True:
-            alive = live.alive()
-            among = {j for j in inbox.neighbours if keys.alive(self.swarm, "agent", f"uav{j}") in alive}
+            if n % 20 == 0:  # liveliness changes rarely: look every ~10 ms
+                alive = live.alive()
+                among = {j for j, key in names.items() if key in alive}
             if inbox.has_plans_upto(seq, among) or time.monotonic() > deadline:
                 return
-            time.sleep(0.0001)
+            time.sleep(POLL_S)
             self._drain_plans(plan_subs)
+            n += 1
 
     def _status(self, state: DroneState, subs) -> AgentStatus:
         a = self.agent

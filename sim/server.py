@@ -83,16 +83,16 @@ class SimServer:
         """Commands for tick k from every live agent, or whatever arrived before the timeout."""
         got: dict[int, Command] = {}
         deadline = time.monotonic() + timeout
-        M = self.sim.n_uav
+        M, n = self.sim.n_uav, 0
         while True:
             for _, c, _ in cmds.drain():
                 if c.k == k and 0 <= c.uav < M:
                     got[c.uav] = c
             if len(got) == M:
                 return got
-            live = {int(key.rsplit("/uav", 1)[-1]) for key in agents.alive() if "/uav" in key}
-            if live and live <= set(got):
+            if n % 20 == 0:  # liveliness changes rarely: look every ~10 ms
+                live = {int(key.rsplit("/uav", 1)[-1]) for key in agents.alive() if "/uav" in key}
+            if (live and live <= set(got)) or time.monotonic() > deadline:
                 return got
-            if time.monotonic() > deadline:
-                return got
-            time.sleep(0.0001)
+            time.sleep(0.0005)
+            n += 1

@@ -48,7 +48,7 @@ class Supervisor:
         ready = bus.declare_token(keys.alive(sw, "ready", "supervisor"))
         d_ref = self.scenario.reference.d_ref()
         live = LiveMetrics(d_ref, skip=int(round(1.0 / self.cfg.nmpc.dt)))
-        wall0, next_print, next_k, done_at = time.monotonic(), 0.0, 0, None
+        wall0, next_print, next_k, done_at, wall_s = time.monotonic(), 0.0, 0, None, None
         while not (stop is not None and stop.requested):
             for _, s, _ in states.drain():
                 if 0 <= s.k <= self.K and 0 <= s.uav < self.M:
@@ -63,8 +63,11 @@ class Supervisor:
                 self.reports[r.uav] = r
             for _, c, _ in control.drain():
                 self.sim_pid = c.pid
+                if c.event == "start":
+                    wall0 = time.monotonic()  # wall time counts from tick 0, not from process start-up
                 if c.event == "done":
                     done_at = time.monotonic()
+                    wall_s = done_at - wall0
             now = time.monotonic()
             if now >= next_print and live.ticks:
                 next_print = now + self.cfg.supervisor.print_every_s
@@ -78,12 +81,12 @@ class Supervisor:
             if done_at is not None and (len(self.reports) == self.M
                                         or now - done_at > self.cfg.supervisor.final_timeout_s):
                 break
-            time.sleep(0.002)
+            time.sleep(0.002 if done_at is None else 0.01)
         for _, s, _ in states.drain():
             if 0 <= s.k <= self.K and 0 <= s.uav < self.M:
                 self.pos[s.k, s.uav], self.t[s.k] = s.pos, s.t
         decode = sum(s.decode_errors for s in subs)
-        self._write(decode, time.monotonic() - wall0)
+        self._write(decode, wall_s if wall_s is not None else time.monotonic() - wall0)
         ready.undeclare()
         token.undeclare()
         missing = sorted(set(range(self.M)) - set(self.reports))
@@ -106,7 +109,7 @@ class Supervisor:
             procs.append({"role": "sim", "id": "sim", "pid": self.sim_pid})
         procs += [{"role": "agent", "id": uav, "pid": r.pid} for uav, r in sorted(self.reports.items())]
         metrics = assemble(form, self.cfg.nmpc.d_min, self.reports, procs,
-                           float(t[-1]) if t.size else 0.0, wall_s, decode_errors,
+                           float(ok.sum()) * self.cfg.nmpc.dt, wall_s, decode_errors,
                            extra={"ticks_recorded": int(ok.sum()), "clock": self.cfg.clock})
         write_run_folder(self.out, t=t, pos=pos, ref=ref, pairs=None, d_ref=d_ref, metrics=metrics,
                          d_min=self.cfg.nmpc.d_min)

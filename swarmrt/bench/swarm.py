@@ -332,8 +332,23 @@ def _machine() -> dict:
     except AttributeError:
         affinity = None
     return {"python": sys.version.split()[0], "platform": platform.platform(), "cpus": os.cpu_count(),
-            "cpus_usable": affinity, "casadi": ver("casadi"), "zenoh": ver("eclipse-zenoh"),
+            "cpus_usable": affinity, "git": _git(), "casadi": ver("casadi"), "zenoh": ver("eclipse-zenoh"),
             "threads": "casadi solvers single-threaded; one process per agent"}
+
+
+def _git() -> str | None:
+    """``HEAD`` commit of the source tree (``+dirty`` with uncommitted changes), None outside git."""
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
+                              timeout=5, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, timeout=5, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return head + ("+dirty" if dirty else "")
 
 
 def _print(rows: list[dict], cmp: dict | None) -> None:

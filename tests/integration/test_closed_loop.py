@@ -32,7 +32,7 @@ def test_faulty_links_formation_holds_and_processes_are_separate(launch):
         assert 0.08 <= lk["dropped_injected"] / lk["received"] <= 0.35, name
         assert lk["latency_ms"]["median"] == pytest.approx(100.0, abs=1e-6)
     assert all(not u["torch_loaded"] for u in m["per_uav"].values())  # cv + zero: no torch in agents
-    assert m["decode_errors"] == 0 and m["sim_time_s"] == pytest.approx(cfg.duration_s - cfg.nmpc.dt)
+    assert m["decode_errors"] == 0 and m["sim_time_s"] == pytest.approx(cfg.duration_s)
     for name in ("ticks.csv", "trajectories_3d.png", "distances.png", "tracking.png"):
         assert (out / name).stat().st_size > 0
 
