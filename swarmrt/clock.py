@@ -1,45 +1,16 @@
-"""Swarm clocks: every process reads time from one of these, never from ``time.time()`` directly.
+"""Time in a swarmrt run.
 
-* :class:`LockstepClock` — simulation time, advanced by the sim's tick messages (reproducible on a loaded
-  machine: nothing depends on the wall clock except timeouts).
-* :class:`WallClock` — realtime: swarm time is ``time.time() - epoch`` with an epoch shared by every
-  process of the run (the launcher passes it). Across hosts this needs synchronised clocks (chrony/PTP).
-
-``Rate`` paces a realtime loop with a short final spin for precision (``precise_wait``).
+The simulator is the time authority: every ``DroneState`` carries its tick time ``t`` (``t = k dt``) and
+agents stamp their plans and commands with the time of the state they answer, so no control decision
+reads a wall clock. In *lockstep* the sim advances t when every command of the tick is in, so a run is
+reproducible on a loaded machine; in *realtime* it advances t with the wall clock, paced by :class:`Rate`.
+Link-emulation delays are counted on the same clock (simulation time in lockstep). Wall clocks
+(``time.monotonic``) are used only for timeouts and for measuring compute time.
 """
 
 from __future__ import annotations
 
 import time
-from typing import Protocol
-
-
-class Clock(Protocol):
-    def now(self) -> float:
-        """Swarm time [s]."""
-        ...
-
-
-class LockstepClock:
-    def __init__(self, t0: float = 0.0) -> None:
-        self._t = float(t0)
-
-    def now(self) -> float:
-        return self._t
-
-    def advance(self, t: float) -> None:
-        """Set the time to ``t`` (never backwards)."""
-        if t < self._t:
-            raise ValueError(f"lockstep clock cannot go back from {self._t} to {t}")
-        self._t = float(t)
-
-
-class WallClock:
-    def __init__(self, epoch: float | None = None) -> None:
-        self.epoch = time.time() if epoch is None else float(epoch)
-
-    def now(self) -> float:
-        return time.time() - self.epoch
 
 
 def precise_wait(deadline_monotonic: float, spin_s: float = 0.0015) -> None:
@@ -52,7 +23,7 @@ def precise_wait(deadline_monotonic: float, spin_s: float = 0.0015) -> None:
 
 
 class Rate:
-    """Fixed-rate loop pacing on the monotonic clock; counts overruns."""
+    """Fixed-rate loop pacing on the monotonic clock; counts overruns (a late tick starts at once)."""
 
     def __init__(self, period_s: float) -> None:
         if period_s <= 0:

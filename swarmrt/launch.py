@@ -59,9 +59,8 @@ class Launcher:
         self.ports: dict[str, int] = {}  # child name -> its loopback listen port
 
     def _spawn(self, name: str, role: str, module: str, extra: list[str], port: int, earlier: list[int],
-               cfg_path: Path, epoch: float) -> None:
-        cmd = [sys.executable, "-m", module, "--config", str(cfg_path), "--listen", f"tcp/127.0.0.1:{port}",
-               "--epoch", repr(epoch)]
+               cfg_path: Path) -> None:
+        cmd = [sys.executable, "-m", module, "--config", str(cfg_path), "--listen", f"tcp/127.0.0.1:{port}"]
         for p in earlier:
             cmd += ["--connect", f"tcp/127.0.0.1:{p}"]
         cmd += extra
@@ -80,13 +79,12 @@ class Launcher:
         atomic_write_text(cfg_path, dump_config(cfg))
         M = cfg.n_uav
         ports = list(range(cfg.bus.base_port, cfg.bus.base_port + M + 2)) if cfg.bus.base_port else free_ports(M + 2)
-        epoch = time.time()
         self._spawn("supervisor", "supervisor", "swarmrt.supervisor", ["--out", str(self.out)], ports[0], [],
-                    cfg_path, epoch)
+                    cfg_path)
         for i in range(M):
             self._spawn(f"agent{i}", "agent", "agents", ["--id", str(i)], ports[2 + i], ports[:1] + ports[2:2 + i],
-                        cfg_path, epoch)
-        self._spawn("sim", "sim", "sim", [], ports[1], ports[:1] + ports[2:], cfg_path, epoch)
+                        cfg_path)
+        self._spawn("sim", "sim", "sim", [], ports[1], ports[:1] + ports[2:], cfg_path)
 
     def wait(self) -> int:
         """0 when every child exits 0; otherwise the first failure is reported and the rest stopped."""

@@ -16,7 +16,6 @@ from swarmrt.config import ConfigError, RunConfig, load_config
 class ProcessArgs:
     cfg: RunConfig
     bus: BusConfig
-    epoch: float | None
 
 
 def add_common(p: argparse.ArgumentParser) -> None:
@@ -25,7 +24,6 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--listen", default=None, help="zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447")
     p.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to (repeatable)")
     p.add_argument("--zenoh-config", default=None, help="zenoh JSON5 file (deployments; see deploy/zenoh)")
-    p.add_argument("--epoch", type=float, default=None, help="realtime: shared time.time() epoch of the run")
 
 
 def resolve(args: argparse.Namespace) -> ProcessArgs:
@@ -40,7 +38,7 @@ def resolve(args: argparse.Namespace) -> ProcessArgs:
     else:
         bus = BusConfig(mode="peer", listen=[args.listen] if args.listen else [], connect=list(args.connect),
                         multicast_scouting=False)
-    return ProcessArgs(cfg, bus, args.epoch)
+    return ProcessArgs(cfg, bus)
 
 
 def die_with_parent() -> None:

@@ -112,7 +112,11 @@ class Supervisor:
                            float(ok.sum()) * self.cfg.nmpc.dt, wall_s, decode_errors,
                            extra={"ticks_recorded": int(ok.sum()), "clock": self.cfg.clock})
         write_run_folder(self.out, t=t, pos=pos, ref=ref, pairs=None, d_ref=d_ref, metrics=metrics,
-                         d_min=self.cfg.nmpc.d_min)
+                         d_min=self.cfg.nmpc.d_min, plots=bool(ok.any()))
+        if not ok.any():
+            print(f"[supervisor] no complete tick was received; wrote {self.out}/metrics.json without plots",
+                  file=sys.stderr)
+            return
         print(f"[supervisor] wrote {self.out}/metrics.json: formation RMSE {form['formation_rmse_m']:.4f} m, "
               f"tracking RMSE {form['tracking_rmse_m']:.4f} m, min separation {form['min_separation_m']:.3f} m",
               flush=True)
