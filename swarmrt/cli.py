@@ -1,4 +1,4 @@
-"""``swarmrt`` command line. Sub-commands import their modules lazily so ``swarmrt --help`` is instant.
+"""``swarmrt`` command line. Each sub-command's module adds its own arguments; torch is never imported here.
 
     swarmrt demo [--out DIR]                      fly the default 3-UAV triangle with link faults
     swarmrt run CONFIG.yaml [--set k=v ...]       spawn sim + agents + supervisor as OS processes
@@ -35,6 +35,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="swarmrt",
         description="Runtime for UAV swarms flying tight formations with distributed NMPC and learned dynamics.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="examples:\n"
+               "  swarmrt demo                                        # 3 UAVs, 30 s, 10% loss, 50 ms delay\n"
+               "  swarmrt run deploy/configs/faults-heavy.yaml        # 20% loss, 100 ms delay\n"
+               "  swarmrt run deploy/configs/local_sim.yaml --set nmpc.solver=ipopt --set duration_s=10\n"
+               "  swarmrt bench nmpc --json nmpc.json                 # solver benchmark\n"
+               "results go to runs/<time>-<name>/ (metrics.json, ticks.csv, plots, logs/)",
     )
     sub = parser.add_subparsers(dest="command", required=True)
     _add_bench(sub)
