@@ -42,7 +42,8 @@ class NmpcConfig(BaseModel):
     stale_after: float = Field(0.3, gt=0, description="a plan older than this is stale [s]")
     stale_margin: float = Field(0.3, ge=0, description="extra separation around a stale neighbour [m]")
     solver: SolverName = "rti"
-    rti_iterations: int = Field(1, ge=1, le=5, description="Gauss-Newton iterations per tick (rti)")
+    rti_iterations: int = Field(2, ge=1, le=5, description="max Gauss-Newton iterations per tick (rti)")
+    rti_tol: float = Field(0.5, ge=0, description="rti: another iteration while a force step exceeds this [N]")
     weights: NmpcWeights = NmpcWeights()
 
     @model_validator(mode="after")

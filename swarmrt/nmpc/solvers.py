@@ -2,7 +2,8 @@
 
 * ``RtiSolver`` — Gauss-Newton real-time iteration: the problem is linearised at the (shifted) previous
   solution, the Hessian is ``J_R^T J_R`` and the structured QP is solved by HPIPM through
-  ``casadi.conic``. One (or a few) QPs per tick. The default.
+  ``casadi.conic``. One QP per tick, and up to ``rti_iterations`` when the step on the forces exceeds
+  ``rti_tol`` (the linearisation was poor: a separation constraint becoming active). The default.
 * ``NlpSolver`` — the converged reference: the same NLP solved to tolerance by ipopt (tuned, warm
   started) or fatrop (structure detection).
 * ``OptiBaseline`` — the same problem written the obvious way with ``casadi.Opti`` and ipopt at its
@@ -43,7 +44,8 @@ class RtiSolver:
 
     def __init__(self, cfg: NmpcConfig, ocp: OcpExpressions | None = None) -> None:
         ocp = ocp or build_expressions(cfg)
-        self.ocp, self.iterations = ocp, cfg.rti_iterations
+        self.ocp, self.iterations, self.tol = ocp, cfg.rti_iterations, cfg.rti_tol
+        self._u_idx = ocp.layout.z_idx[:, :3].ravel()
         w, P = ocp.w, ocp.P
         jr = ca.jacobian(ocp.residual, w)
         qp_data = ca.Function("qp_data", [w, P], [ca.mtimes(jr.T, jr), ca.mtimes(jr.T, ocp.residual)
@@ -85,8 +87,11 @@ class RtiSolver:
             if not (np.isfinite(v) and v <= self.FEAS_TOL and np.all(np.isfinite(w_next))):
                 return SolveOutput(w_in.copy(), False, f"hpipm: QP step infeasible or NaN (violation {v:.3g})",
                                    it + 1)
+            step = float(np.max(np.abs(w_next[self._u_idx] - w_in[self._u_idx])))
             w_in[:] = w_next
-        return SolveOutput(w_in.copy(), True, "ok", self.iterations, lam.copy())
+            if step <= self.tol:  # the Gauss-Newton step on the forces is small: linearisation is good
+                break
+        return SolveOutput(w_in.copy(), True, "ok", it + 1, lam.copy())
 
 
 class NlpSolver:

@@ -154,3 +154,14 @@ def test_stale_neighbour_widens_margin_and_is_avoided():
         x = step_np(c.params, x, r.u0, np.zeros(3), 0.05)
     assert r.neighbours[0].stale and r.neighbours[0].d_sep == pytest.approx(0.85)
     assert np.linalg.norm(x[:3] - [0.6, 0, 1.0]) >= 0.85 - 0.02
+
+
+def test_rti_takes_a_second_iteration_only_when_the_force_step_is_large():
+    x0, ref = np.array([0.0, 0.0, 0.5, 0.0, 0.0, 0.0]), hover_ref(16)
+    always = NmpcController(NmpcConfig(rti_iterations=3, rti_tol=0.0)).step(0.0, x0, ref)
+    never = NmpcController(NmpcConfig(rti_iterations=3, rti_tol=1e9)).step(0.0, x0, ref)
+    assert always.ok and never.ok and always.iterations == 3 and never.iterations == 1
+    c = NmpcController(NmpcConfig(rti_iterations=2, rti_tol=0.5))
+    x = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])  # at the reference: after the first tick, steps are tiny
+    its = [c.step(0.05 * k, x, ref).iterations for k in range(10)]
+    assert its[-1] == 1
