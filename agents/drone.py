@@ -45,8 +45,9 @@ class TickOutput:
 
 
 class DroneAgent:
-    def __init__(self, uav: int, cfg: RunConfig, scenario: Scenario | None = None,
-                 links: LinkTable | None = None) -> None:
+    def __init__(
+        self, uav: int, cfg: RunConfig, scenario: Scenario | None = None, links: LinkTable | None = None
+    ) -> None:
         self.uav, self.cfg = uav, cfg
         self.scenario = scenario or cfg.build_scenario()
         ref = self.scenario.reference
@@ -63,7 +64,8 @@ class DroneAgent:
         self.src = f"uav{uav}"
         self.mode = "fly"
         self._hold: tuple[float, np.ndarray] | None = None
-        self.tick_ms: list[float] = []
+        self.tick_ms: list[float] = []  # wall time of each tick [ms]
+        self.tick_cpu_ms: list[float] = []  # CPU time of this thread in each tick [ms]: immune to contention
         self.last: TickOutput | None = None
         self.deadline_misses = 0
         self._grid = cfg.nmpc.dt * np.arange(cfg.nmpc.horizon + 1)
@@ -90,22 +92,35 @@ class DroneAgent:
 
     # ------------------------------------------------------------------ tick
     def tick(self, state: DroneState) -> TickOutput:
-        tic = time.perf_counter()
+        tic, cpu0 = time.perf_counter(), time.thread_time()
         t = state.t
         x0 = np.array([*state.pos, *state.vel], dtype=float)
         self.inbox.release(t)
         nbrs = self.inbox.neighbour_inputs(t, self.d_ref, self.predictor)
         delta = self.residual.predict(None)
         res = self.ctrl.step(t, x0, self.reference(t), nbrs, delta)
-        cmd = Command(header=Header(src=self.src, seq=state.k, stamp=t), uav=self.uav, k=state.k, t=t,
-                      force=tuple(float(v) for v in res.u0), status=res.status[:32],
-                      solve_ms=float(res.solve_ms))
+        cmd = Command(
+            header=Header(src=self.src, seq=state.k, stamp=t),
+            uav=self.uav,
+            k=state.k,
+            t=t,
+            force=tuple(float(v) for v in res.u0),
+            status=res.status[:32],
+            solve_ms=float(res.solve_ms),
+        )
         plan = None
         if np.all(np.isfinite(res.x_plan)):
-            plan = PlanBroadcast.from_arrays(Header(src=self.src, seq=state.k, stamp=t), self.uav, t,
-                                             self.cfg.nmpc.dt, res.x_plan[:, :3], res.x_plan[:, 3:6])
+            plan = PlanBroadcast.from_arrays(
+                Header(src=self.src, seq=state.k, stamp=t),
+                self.uav,
+                t,
+                self.cfg.nmpc.dt,
+                res.x_plan[:, :3],
+                res.x_plan[:, 3:6],
+            )
         ms = 1e3 * (time.perf_counter() - tic)
         self.tick_ms.append(ms)
+        self.tick_cpu_ms.append(1e3 * (time.thread_time() - cpu0))
         self.deadline_misses += int(ms > self.deadline_ms)
         self.last = TickOutput(cmd, plan, res, ms)
         return self.last

@@ -29,7 +29,9 @@ class PlanInbox:
         self.me, self.neighbours, self.links, self.dt = me, list(neighbours), links, dt
         self._queue: dict[int, deque[PlanBroadcast]] = {j: deque() for j in self.neighbours}
         self.latest: dict[int, PlanBroadcast] = {}
-        self.history: dict[int, deque[tuple[float, np.ndarray]]] = {j: deque(maxlen=HISTORY) for j in neighbours}
+        self.history: dict[int, deque[tuple[float, np.ndarray]]] = {
+            j: deque(maxlen=HISTORY) for j in neighbours
+        }
         self.max_seq: dict[int, int] = {}
         self.received: dict[int, int] = {j: 0 for j in self.neighbours}
         self.ignored = 0  # plans from UAVs that are not our neighbours, or duplicates
@@ -88,8 +90,11 @@ class PlanInbox:
             st = link.stats
             sent = self.max_seq.get(j, -1) + 1
             out[f"{j}->{self.me}"] = {
-                "sent": sent, "received": self.received[j], "delivered": st.delivered,
-                "dropped_injected": st.dropped_injected, "lost_real": sent - self.received[j],
+                "sent": sent,
+                "received": self.received[j],
+                "delivered": st.delivered,
+                "dropped_injected": st.dropped_injected,
+                "lost_real": sent - self.received[j],
                 "latency_s": list(st.latency_s),
             }
         return out

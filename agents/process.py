@@ -19,11 +19,20 @@ import time
 import numpy as np
 
 from agents.drone import DroneAgent
-from bus_schemas import (AgentReport, AgentStatus, DroneState, EStop, Header, LinkReport, ModeRequest,
-                         PlanBroadcast, RunControl, keys)
+from bus_schemas import (
+    AgentReport,
+    AgentStatus,
+    DroneState,
+    EStop,
+    Header,
+    LinkReport,
+    ModeRequest,
+    PlanBroadcast,
+    RunControl,
+    keys,
+)
 from swarmrt.bus import Bus
 from swarmrt.config import RunConfig
-
 
 POLL_S = 0.0005  # wait loops sleep this long between polls: 30 idle agents must not eat the CPU
 
@@ -62,7 +71,7 @@ class AgentProcess:
         while not done and not (stop is not None and stop.requested):
             for _, c, _ in ctrl_sub.drain():
                 done |= c.event == "done"
-            for _, m, _ in estop_sub.drain():
+            for _ in estop_sub.drain():
                 a.set_mode("estop", *self._where(last))
             for _, m, _ in mode_sub.drain():
                 if m.target is None or m.target == me:
@@ -116,10 +125,18 @@ class AgentProcess:
 
     def _status(self, state: DroneState, subs) -> AgentStatus:
         a = self.agent
-        return AgentStatus(header=Header(src=a.src, seq=state.k, stamp=state.t), uav=self.uav, k=state.k,
-                           t=state.t, mode=a.mode, tick_ms=float(a.tick_ms[-1]), deadline_misses=a.deadline_misses,
-                           solver_failures=a.ctrl.stats.failures, decode_errors=sum(s.decode_errors for s in subs),
-                           neighbours_stale=a.stale_now)
+        return AgentStatus(
+            header=Header(src=a.src, seq=state.k, stamp=state.t),
+            uav=self.uav,
+            k=state.k,
+            t=state.t,
+            mode=a.mode,
+            tick_ms=float(a.tick_ms[-1]),
+            deadline_misses=a.deadline_misses,
+            solver_failures=a.ctrl.stats.failures,
+            decode_errors=sum(s.decode_errors for s in subs),
+            neighbours_stale=a.stale_now,
+        )
 
     def _report(self, subs) -> AgentReport:
         a = self.agent
@@ -127,20 +144,42 @@ class AgentProcess:
         for name, s in a.inbox.link_stats().items():
             src, dst = name.split("->")
             lat = [1e3 * v for v in s["latency_s"]]
-            links.append(LinkReport(src=int(src), dst=int(dst), sent=s["sent"], received=s["received"],
-                                    delivered=s["delivered"], dropped_injected=s["dropped_injected"],
-                                    lost_real=max(s["lost_real"], 0), latency_ms_median=_q(lat, 50),
-                                    latency_ms_p99=_q(lat, 99)))
+            links.append(
+                LinkReport(
+                    src=int(src),
+                    dst=int(dst),
+                    sent=s["sent"],
+                    received=s["received"],
+                    delivered=s["delivered"],
+                    dropped_injected=s["dropped_injected"],
+                    lost_real=max(s["lost_real"], 0),
+                    latency_ms_median=_q(lat, 50),
+                    latency_ms_p99=_q(lat, 99),
+                )
+            )
         st = a.ctrl.stats
         return AgentReport(
-            header=Header(src=a.src, seq=0, stamp=0.0), uav=self.uav, pid=os.getpid(), ticks=len(a.tick_ms),
-            tick_ms_median=_q(a.tick_ms, 50), tick_ms_p99=_q(a.tick_ms, 99),
+            header=Header(src=a.src, seq=0, stamp=0.0),
+            uav=self.uav,
+            pid=os.getpid(),
+            ticks=len(a.tick_ms),
+            tick_ms_median=_q(a.tick_ms, 50),
+            tick_ms_p99=_q(a.tick_ms, 99),
             tick_ms_max=float(max(a.tick_ms)) if a.tick_ms else None,
-            solve_ms_median=_q(st.solve_ms, 50), solve_ms_p99=_q(st.solve_ms, 99),
-            deadline_misses=a.deadline_misses, solver_failures=st.failures, bad_inputs=st.bad_inputs,
-            rejected_plans=st.rejected_plans, stale_neighbour_ticks=st.stale_neighbours,
-            decode_errors=sum(s.decode_errors for s in subs), torch_loaded="torch" in sys.modules,
-            peak_rss_mb=_peak_rss_mb(), links=links)
+            tick_cpu_ms_median=_q(a.tick_cpu_ms, 50),
+            tick_cpu_ms_p99=_q(a.tick_cpu_ms, 99),
+            solve_ms_median=_q(st.solve_ms, 50),
+            solve_ms_p99=_q(st.solve_ms, 99),
+            deadline_misses=a.deadline_misses,
+            solver_failures=st.failures,
+            bad_inputs=st.bad_inputs,
+            rejected_plans=st.rejected_plans,
+            stale_neighbour_ticks=st.stale_neighbours,
+            decode_errors=sum(s.decode_errors for s in subs),
+            torch_loaded="torch" in sys.modules,
+            peak_rss_mb=_peak_rss_mb(),
+            links=links,
+        )
 
 
 def _peak_rss_mb() -> float:

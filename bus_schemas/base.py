@@ -158,8 +158,14 @@ def unpack(
         raise DecodeError("size", f"payload of {len(data)} bytes > cap {max_bytes}")
     try:
         obj = msgpack.unpackb(
-            data, raw=False, strict_map_key=True, max_str_len=4096, max_bin_len=0, max_ext_len=0,
-            max_array_len=max(max_samples, MAX_ARRAY_SAMPLES) + 1, max_map_len=64,
+            data,
+            raw=False,
+            strict_map_key=True,
+            max_str_len=4096,
+            max_bin_len=0,
+            max_ext_len=0,
+            max_array_len=max(max_samples, MAX_ARRAY_SAMPLES) + 1,
+            max_map_len=64,
         )
     except Exception as e:  # noqa: BLE001 - msgpack raises a zoo of types for garbage input
         if isinstance(e, ValueError) and "exceeds max_array_len" in str(e):

@@ -98,10 +98,17 @@ class PlanBroadcast(Message):
         p = np.asarray(pos, dtype=np.float64)
         v = np.asarray(vel, dtype=np.float64)
         if p.ndim != 2 or p.shape[1] != 3 or v.shape != p.shape or not 1 <= p.shape[0] <= MAX_ARRAY_SAMPLES:
-            raise ValueError(f"pos/vel must both be (T, 3) with 1 <= T <= {MAX_ARRAY_SAMPLES}, "
-                             f"got {p.shape} and {v.shape}")
-        return cls(header=header, uav=uav, t0=float(t0), dt=float(dt),
-                   pos=[tuple(r) for r in p.tolist()], vel=[tuple(r) for r in v.tolist()])
+            raise ValueError(
+                f"pos/vel must both be (T, 3) with 1 <= T <= {MAX_ARRAY_SAMPLES}, got {p.shape} and {v.shape}"
+            )
+        return cls(
+            header=header,
+            uav=uav,
+            t0=float(t0),
+            dt=float(dt),
+            pos=[tuple(r) for r in p.tolist()],
+            vel=[tuple(r) for r in v.tolist()],
+        )
 
 
 class AgentStatus(Message):
@@ -190,7 +197,8 @@ class LinkReport(WireModel):
 class AgentReport(Message):
     """Final report of agent ``uav`` (OS process ``pid``) at the end of a run.
 
-    Timings [ms] are None when nothing was measured; counters are totals over the run; ``peak_rss_mb`` is
+    Timings [ms] are None when nothing was measured (``tick_ms_*`` wall time, ``tick_cpu_ms_*`` CPU time of
+    the agent's thread per tick); counters are totals over the run; ``peak_rss_mb`` is
     the process's peak resident memory [MiB]; ``links`` has one entry per incoming neighbour link.
     """
 
@@ -200,6 +208,8 @@ class AgentReport(Message):
     tick_ms_median: OptMs
     tick_ms_p99: OptMs
     tick_ms_max: OptMs
+    tick_cpu_ms_median: OptMs
+    tick_cpu_ms_p99: OptMs
     solve_ms_median: OptMs
     solve_ms_p99: OptMs
     deadline_misses: Count
@@ -214,6 +224,14 @@ class AgentReport(Message):
 
 
 ALL_MESSAGES: tuple[type[Message], ...] = (
-    DroneState, Command, PlanBroadcast, AgentStatus, FormationMetrics, ModeRequest, EStop, SimClock,
-    RunControl, AgentReport,
+    DroneState,
+    Command,
+    PlanBroadcast,
+    AgentStatus,
+    FormationMetrics,
+    ModeRequest,
+    EStop,
+    SimClock,
+    RunControl,
+    AgentReport,
 )

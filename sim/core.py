@@ -18,8 +18,15 @@ class Simulator:
         self.cfg = cfg
         self.scenario = cfg.build_scenario()
         params = PointMassParams(cfg.nmpc.mass, cfg.nmpc.g0)
-        self.world = World(params, cfg.sim.disturbances, self.scenario.n_uav, cfg.nmpc.dt, cfg.sim.substeps,
-                           cfg.seed, self.scenario.x0())
+        self.world = World(
+            params,
+            cfg.sim.disturbances,
+            self.scenario.n_uav,
+            cfg.nmpc.dt,
+            cfg.sim.substeps,
+            cfg.seed,
+            self.scenario.x0(),
+        )
         self.n_uav = self.scenario.n_uav
         self.u = np.tile(params.hover_force(), (self.n_uav, 1))
         self.held = 0  # commands that were missing and held
@@ -35,9 +42,18 @@ class Simulator:
     def states(self) -> list[DroneState]:
         x, a = self.world.measured_state, self.world.acc
         k, t = self.world.k, self.world.t
-        return [DroneState(header=Header(src="sim", seq=k, stamp=t), uav=i, k=k, t=t,
-                           pos=tuple(map(float, x[i, :3])), vel=tuple(map(float, x[i, 3:6])),
-                           acc=tuple(map(float, a[i]))) for i in range(self.n_uav)]
+        return [
+            DroneState(
+                header=Header(src="sim", seq=k, stamp=t),
+                uav=i,
+                k=k,
+                t=t,
+                pos=tuple(map(float, x[i, :3])),
+                vel=tuple(map(float, x[i, 3:6])),
+                acc=tuple(map(float, a[i])),
+            )
+            for i in range(self.n_uav)
+        ]
 
     def step(self, commands: dict[int, Command]) -> None:
         for i in range(self.n_uav):

@@ -15,7 +15,7 @@ import os
 import sys
 import time
 
-from bus_schemas import Command, DroneState, Header, RunControl, SimClock, keys
+from bus_schemas import Command, Header, RunControl, SimClock, keys
 from sim.core import Simulator
 from swarmrt.bus import Bus
 from swarmrt.clock import Rate
@@ -25,7 +25,9 @@ from swarmrt.config import RunConfig
 def wait_ready(bus: Bus, swarm: str, n_uav: int, timeout: float, stop=None) -> None:
     """Blocks until the supervisor and all agents are ready; raises TimeoutError naming who is missing."""
     live = bus.liveliness(keys.all_alive(swarm))
-    want = {keys.alive(swarm, "ready", f"uav{i}") for i in range(n_uav)} | {keys.alive(swarm, "ready", "supervisor")}
+    want = {keys.alive(swarm, "ready", f"uav{i}") for i in range(n_uav)} | {
+        keys.alive(swarm, "ready", "supervisor")
+    }
     deadline = time.monotonic() + timeout
     while not want <= (have := live.alive()):
         if time.monotonic() > deadline or (stop is not None and stop.requested):
@@ -51,8 +53,11 @@ class SimServer:
         cmds = bus.subscribe(keys.all_cmds(self.swarm), Command, capacity=64 * M)
         agents = bus.liveliness(keys.all_alive(self.swarm, "agent"))
         wait_ready(bus, self.swarm, M, cfg.sim.startup_timeout_s, stop)
-        ctrl_pub.put(RunControl(header=Header(src="sim", seq=0, stamp=sim.t), event="start", k=0, t=sim.t,
-                                pid=os.getpid()))
+        ctrl_pub.put(
+            RunControl(
+                header=Header(src="sim", seq=0, stamp=sim.t), event="start", k=0, t=sim.t, pid=os.getpid()
+            )
+        )
         lockstep = cfg.clock == "lockstep"
         rate = None if lockstep else Rate(cfg.nmpc.dt)
         latest: dict[int, Command] = {}
@@ -70,8 +75,11 @@ class SimServer:
                     latest[c.uav] = c
                 got = dict(latest)
             sim.step(got)
-        ctrl_pub.put(RunControl(header=Header(src="sim", seq=1, stamp=sim.t), event="done", k=sim.k, t=sim.t,
-                                pid=os.getpid()))
+        ctrl_pub.put(
+            RunControl(
+                header=Header(src="sim", seq=1, stamp=sim.t), event="done", k=sim.k, t=sim.t, pid=os.getpid()
+            )
+        )
         time.sleep(0.2)  # let 'done' reach everyone before the session closes
         token.undeclare()
         self.held = sim.held

@@ -28,8 +28,12 @@ M = TypeVar("M", bound=Message)
 ZError = zenoh.ZError
 """Raised by zenoh calls, e.g. a blocking ``recv`` on a raw subscriber whose session closed."""
 Clock = Callable[[], float]
-_PRIORITY = {"real_time": zenoh.Priority.REAL_TIME, "interactive_high": zenoh.Priority.INTERACTIVE_HIGH,
-             "data_high": zenoh.Priority.DATA_HIGH, "data": zenoh.Priority.DATA}
+_PRIORITY = {
+    "real_time": zenoh.Priority.REAL_TIME,
+    "interactive_high": zenoh.Priority.INTERACTIVE_HIGH,
+    "data_high": zenoh.Priority.DATA_HIGH,
+    "data": zenoh.Priority.DATA,
+}
 
 
 class BusConfig(BaseModel):
@@ -75,12 +79,17 @@ class BusConfig(BaseModel):
         return cfg
 
 
-def loopback_config(port: int, connect_ports: list[int] | tuple[int, ...] = (), *,
-                    lease_ms: int | None = None) -> BusConfig:
+def loopback_config(
+    port: int, connect_ports: list[int] | tuple[int, ...] = (), *, lease_ms: int | None = None
+) -> BusConfig:
     """Peer on ``tcp/127.0.0.1:port``, connecting to ``connect_ports`` on loopback, scouting off (tests)."""
-    return BusConfig(mode="peer", listen=[f"tcp/127.0.0.1:{port}"],
-                     connect=[f"tcp/127.0.0.1:{p}" for p in connect_ports],
-                     multicast_scouting=False, lease_ms=lease_ms)
+    return BusConfig(
+        mode="peer",
+        listen=[f"tcp/127.0.0.1:{port}"],
+        connect=[f"tcp/127.0.0.1:{p}" for p in connect_ports],
+        multicast_scouting=False,
+        lease_ms=lease_ms,
+    )
 
 
 class Publisher:
@@ -152,8 +161,9 @@ class Subscription(Generic[M]):
                 out.append((got[0], got[1], self._clock()))
         return out
 
-    def recv(self, timeout: float | None = None, *, spin_s: float = 0.0,
-             poll_s: float = 0.0002) -> tuple[str, M, float] | None:
+    def recv(
+        self, timeout: float | None = None, *, spin_s: float = 0.0, poll_s: float = 0.0002
+    ) -> tuple[str, M, float] | None:
         """Next valid message, waiting up to ``timeout`` s (``None``: block; returns None if closed).
 
         With a timeout it polls ``try_recv``: busy for the first ``spin_s`` s (lowest latency, burns a
@@ -197,7 +207,8 @@ class Liveliness:
     def __init__(self, session: zenoh.Session, pattern: str, capacity: int) -> None:
         self._session, self.pattern = session, pattern
         self._sub = session.liveliness().declare_subscriber(
-            pattern, zenoh.handlers.RingChannel(capacity), history=True)
+            pattern, zenoh.handlers.RingChannel(capacity), history=True
+        )
         self._alive: set[str] = set()
 
     def alive(self) -> set[str]:
@@ -260,8 +271,15 @@ class Bus:
             raise RuntimeError("Bus is not open: use 'with Bus(cfg) as bus:' or call open()")
         return self._session
 
-    def publisher(self, key: str, *, wait_matching: float = 0.0, express: bool = True,
-                  block: bool = False, priority: str = "data") -> Publisher:
+    def publisher(
+        self,
+        key: str,
+        *,
+        wait_matching: float = 0.0,
+        express: bool = True,
+        block: bool = False,
+        priority: str = "data",
+    ) -> Publisher:
         """Publisher on ``key``; waits up to ``wait_matching`` s for a subscriber (check ``.matching``).
 
         ``express`` sends without batching (lowest latency); ``block`` uses blocking congestion control
@@ -271,8 +289,12 @@ class Bus:
         if priority not in _PRIORITY:
             raise ValueError(f"priority must be one of {sorted(_PRIORITY)}, got {priority!r}")
         cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
-        pub = Publisher(self.session.declare_publisher(
-            key, express=express, congestion_control=cc, priority=_PRIORITY[priority]), key)
+        pub = Publisher(
+            self.session.declare_publisher(
+                key, express=express, congestion_control=cc, priority=_PRIORITY[priority]
+            ),
+            key,
+        )
         if wait_matching > 0:
             pub.wait_matching(wait_matching)
         return pub

@@ -1,8 +1,8 @@
 """``swarmrt`` command line. Each sub-command's module adds its own arguments; torch is never imported here.
 
-    swarmrt demo [--out DIR]                      fly the default 3-UAV triangle with link faults
-    swarmrt run CONFIG.yaml [--set k=v ...]       spawn sim + agents + supervisor as OS processes
-    swarmrt bench nmpc|bus|swarm [--json FILE]    benchmarks (print a table, write JSON)
+swarmrt demo [--out DIR]                      fly the default 3-UAV triangle with link faults
+swarmrt run CONFIG.yaml [--set k=v ...]       spawn sim + agents + supervisor as OS processes
+swarmrt bench nmpc|bus|swarm [--json FILE]    benchmarks (print a table, write JSON)
 """
 
 from __future__ import annotations
@@ -12,15 +12,21 @@ import importlib
 import sys
 
 BENCHES = {
-    "nmpc": ("swarmrt.bench.nmpc", "closed-loop DNMPC solver benchmark (GN-RTI vs ipopt vs Opti) and --horizon-sweep"),
+    "nmpc": (
+        "swarmrt.bench.nmpc",
+        "closed-loop DNMPC solver benchmark (GN-RTI vs ipopt vs Opti) and --horizon-sweep",
+    ),
     "bus": ("swarmrt.bench.bus", "one-way latency/throughput of the bus layer vs raw zenoh vs UDP"),
     "swarm": ("swarmrt.bench.swarm", "lockstep runs with 3/10/30 UAVs as real processes: tick cost, memory"),
 }
 
 
 def _add_bench(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="benchmarks (commands, not tests): print a table and write JSON",
-                       description="Benchmarks print a table and, with --json, write machine-readable results.")
+    p = sub.add_parser(
+        "bench",
+        help="benchmarks (commands, not tests): print a table and write JSON",
+        description="Benchmarks print a table and, with --json, write machine-readable results.",
+    )
     bsub = p.add_subparsers(dest="bench", required=True, metavar="{" + ",".join(BENCHES) + "}")
     for name, (mod, help_) in BENCHES.items():
         bp = bsub.add_parser(name, help=help_, description=help_)
@@ -37,11 +43,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Runtime for UAV swarms flying tight formations with distributed NMPC and learned dynamics.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog="examples:\n"
-               "  swarmrt demo                                        # 3 UAVs, 30 s, 10% loss, 50 ms delay\n"
-               "  swarmrt run deploy/configs/faults-heavy.yaml        # 20% loss, 100 ms delay\n"
-               "  swarmrt run deploy/configs/local_sim.yaml --set nmpc.solver=ipopt --set duration_s=10\n"
-               "  swarmrt bench nmpc --json nmpc.json                 # solver benchmark\n"
-               "results go to runs/<time>-<name>/ (metrics.json, ticks.csv, plots, logs/)",
+        "  swarmrt demo                                        # 3 UAVs, 30 s, 10% loss, 50 ms delay\n"
+        "  swarmrt run deploy/configs/faults-heavy.yaml        # 20% loss, 100 ms delay\n"
+        "  swarmrt run deploy/configs/local_sim.yaml --set nmpc.solver=ipopt --set duration_s=10\n"
+        "  swarmrt bench nmpc --json nmpc.json                 # solver benchmark\n"
+        "results go to runs/<time>-<name>/ (metrics.json, ticks.csv, plots, logs/)",
     )
     sub = parser.add_subparsers(dest="command", required=True)
     _add_bench(sub)

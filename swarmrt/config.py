@@ -36,13 +36,15 @@ class ScenarioConfig(_Strict):
     params: dict[str, float | int] = {}
 
     @model_validator(mode="after")
-    def _known(self) -> "ScenarioConfig":
+    def _known(self) -> ScenarioConfig:
         if self.name not in SCENARIOS:
             raise ValueError(f"unknown scenario {self.name!r}; known: {', '.join(sorted(SCENARIOS))}")
         known = set(inspect.signature(SCENARIOS[self.name]).parameters)
         for key in self.params:
             if key not in known:
-                raise ValueError(f"params.{key}: not a parameter of {self.name} (known: {', '.join(sorted(known))})")
+                raise ValueError(
+                    f"params.{key}: not a parameter of {self.name} (known: {', '.join(sorted(known))})"
+                )
         try:
             make_scenario(self.name, **self.params)
         except (TypeError, ValueError) as exc:
@@ -73,7 +75,9 @@ class SupervisorConfig(_Strict):
 
 class BusSection(_Strict):
     base_port: int = Field(0, ge=0, le=65000, description="first loopback port (0: pick free ports)")
-    zenoh_config: str | None = Field(None, description="zenoh JSON5 file for deployments (overrides loopback)")
+    zenoh_config: str | None = Field(
+        None, description="zenoh JSON5 file for deployments (overrides loopback)"
+    )
 
 
 class RunConfig(_Strict):
@@ -132,8 +136,9 @@ def format_validation_error(exc: ValidationError) -> str:
     return "; ".join(lines)
 
 
-def load_config(path: str | Path | None = None, overrides: list[str] | None = None,
-                preset: str | None = None) -> RunConfig:
+def load_config(
+    path: str | Path | None = None, overrides: list[str] | None = None, preset: str | None = None
+) -> RunConfig:
     """YAML file (or packaged preset, or defaults) + ``key=value`` overrides -> validated RunConfig."""
     tree: dict = {}
     if preset is not None:

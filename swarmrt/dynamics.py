@@ -66,12 +66,12 @@ def lifted_zoh(dt: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     gamma = np.zeros(((n + 1) * NX, n * NU))
     p = np.eye(NX)
     for k in range(n + 1):
-        phi[k * NX:(k + 1) * NX] = p
+        phi[k * NX : (k + 1) * NX] = p
         p = ad @ p
     for j in range(n):  # effect of a_j on x_k, k > j: Ad^(k-1-j) Bd
         blk = bd
         for k in range(j + 1, n + 1):
-            gamma[k * NX:(k + 1) * NX, j * NU:(j + 1) * NU] = blk
+            gamma[k * NX : (k + 1) * NX, j * NU : (j + 1) * NU] = blk
             blk = ad @ blk
     return phi, gamma
 
@@ -90,7 +90,9 @@ def f_cont_np(params: PointMassParams, x: np.ndarray, u: np.ndarray, delta: np.n
     return np.concatenate([x[..., 3:6], accel_np(params, u, delta)], axis=-1)
 
 
-def step_np(params: PointMassParams, x: np.ndarray, u: np.ndarray, delta: np.ndarray, dt: float) -> np.ndarray:
+def step_np(
+    params: PointMassParams, x: np.ndarray, u: np.ndarray, delta: np.ndarray, dt: float
+) -> np.ndarray:
     """Exact ZOH step: x (..., 6), u (..., 3), delta (..., 3) -> x+ (..., 6)."""
     x = np.asarray(x, dtype=float)
     a = accel_np(params, u, delta)

@@ -58,8 +58,16 @@ class Launcher:
         self.children: list[Child] = []
         self.ports: dict[str, int] = {}  # child name -> its loopback listen port
 
-    def _spawn(self, name: str, role: str, module: str, extra: list[str], port: int, earlier: list[int],
-               cfg_path: Path) -> None:
+    def _spawn(
+        self,
+        name: str,
+        role: str,
+        module: str,
+        extra: list[str],
+        port: int,
+        earlier: list[int],
+        cfg_path: Path,
+    ) -> None:
         cmd = [sys.executable, "-m", module, "--config", str(cfg_path), "--listen", f"tcp/127.0.0.1:{port}"]
         for p in earlier:
             cmd += ["--connect", f"tcp/127.0.0.1:{p}"]
@@ -78,12 +86,24 @@ class Launcher:
         cfg_path = self.out / "config.yaml"
         atomic_write_text(cfg_path, dump_config(cfg))
         M = cfg.n_uav
-        ports = list(range(cfg.bus.base_port, cfg.bus.base_port + M + 2)) if cfg.bus.base_port else free_ports(M + 2)
-        self._spawn("supervisor", "supervisor", "swarmrt.supervisor", ["--out", str(self.out)], ports[0], [],
-                    cfg_path)
+        ports = (
+            list(range(cfg.bus.base_port, cfg.bus.base_port + M + 2))
+            if cfg.bus.base_port
+            else free_ports(M + 2)
+        )
+        self._spawn(
+            "supervisor", "supervisor", "swarmrt.supervisor", ["--out", str(self.out)], ports[0], [], cfg_path
+        )
         for i in range(M):
-            self._spawn(f"agent{i}", "agent", "agents", ["--id", str(i)], ports[2 + i], ports[:1] + ports[2:2 + i],
-                        cfg_path)
+            self._spawn(
+                f"agent{i}",
+                "agent",
+                "agents",
+                ["--id", str(i)],
+                ports[2 + i],
+                ports[:1] + ports[2 : 2 + i],
+                cfg_path,
+            )
         self._spawn("sim", "sim", "sim", [], ports[1], ports[:1] + ports[2:], cfg_path)
 
     def wait(self) -> int:
@@ -95,8 +115,11 @@ class Launcher:
                 if rc is None:
                     running += 1
                 elif rc != 0:
-                    print(f"swarmrt: {c.name} (pid {c.proc.pid}) exited with code {rc}; last lines of {c.log}:\n"
-                          f"{tail(c.log)}", file=sys.stderr)
+                    print(
+                        f"swarmrt: {c.name} (pid {c.proc.pid}) exited with code {rc}; last lines of {c.log}:\n"
+                        f"{tail(c.log)}",
+                        file=sys.stderr,
+                    )
                     self.stop()
                     return 1
             if running == 0:
@@ -125,8 +148,11 @@ def run(cfg: RunConfig, out: Path) -> int:
     old = signal.signal(signal.SIGTERM, _terminate)
     try:
         launcher.start()
-        print(f"swarmrt: {cfg.n_uav} agents + sim + supervisor running ({cfg.clock}, {cfg.duration_s:g} s of sim "
-              f"time); logs in {out}/logs", flush=True)
+        print(
+            f"swarmrt: {cfg.n_uav} agents + sim + supervisor running ({cfg.clock}, {cfg.duration_s:g} s of sim "
+            f"time); logs in {out}/logs",
+            flush=True,
+        )
         rc = launcher.wait()
     except KeyboardInterrupt:
         print("swarmrt: interrupted, stopping all processes", file=sys.stderr)
@@ -148,10 +174,14 @@ def _summary(out: Path) -> None:
     lk = m.get("links", {})
     sent = sum(v["received"] for v in lk.values()) or 0
     drop = sum(v["dropped_injected"] for v in lk.values())
-    print(f"swarmrt: formation RMSE {m['formation_rmse_m']:.4f} m | tracking RMSE {m['tracking_rmse_m']:.4f} m | "
-          f"min separation {m['min_separation_m']:.3f} m (d_min {m['d_min_m']} m) | injected loss "
-          f"{drop}/{sent} plans | deadline misses {m['deadline_miss_rate']:.2%} | wall {m['wall_time_s']:.1f} s")
-    print(f"swarmrt: results in {out}/ (metrics.json, ticks.csv, trajectories_3d.png, distances.png, tracking.png)")
+    print(
+        f"swarmrt: formation RMSE {m['formation_rmse_m']:.4f} m | tracking RMSE {m['tracking_rmse_m']:.4f} m | "
+        f"min separation {m['min_separation_m']:.3f} m (d_min {m['d_min_m']} m) | injected loss "
+        f"{drop}/{sent} plans | deadline misses {m['deadline_miss_rate']:.2%} | wall {m['wall_time_s']:.1f} s"
+    )
+    print(
+        f"swarmrt: results in {out}/ (metrics.json, ticks.csv, trajectories_3d.png, distances.png, tracking.png)"
+    )
 
 
 def _default_out(name: str) -> Path:
@@ -177,21 +207,32 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def add_run_parser(sub) -> None:
-    p = sub.add_parser("run", help="run a config: sim + one process per UAV + supervisor",
-                       description="Spawn the sim, M agents and the supervisor as separate OS processes over "
-                                   "zenoh on loopback, wait for them, and write the run folder.")
+    p = sub.add_parser(
+        "run",
+        help="run a config: sim + one process per UAV + supervisor",
+        description="Spawn the sim, M agents and the supervisor as separate OS processes over "
+        "zenoh on loopback, wait for them, and write the run folder.",
+    )
     p.add_argument("config", help="run config YAML (see deploy/configs/)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config key, e.g. --set links.default.loss=0.2 (repeatable)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config key, e.g. --set links.default.loss=0.2 (repeatable)",
+    )
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<time>-<config>)")
     p.set_defaults(func=_cmd_run)
 
 
 def add_demo_parser(sub) -> None:
-    p = sub.add_parser("demo", help="fly the default 3-UAV triangle (30 s, lockstep, 10%% loss, 50 ms delay)",
-                       description="3 UAVs in a triangle (d_ref 1.5 m) on a circle, 30 s of sim time in lockstep "
-                                   "with 10%% loss and 50 ms delay on every UAV->UAV link; each UAV is its own "
-                                   "process. Writes metrics.json, ticks.csv and plots.")
+    p = sub.add_parser(
+        "demo",
+        help="fly the default 3-UAV triangle (30 s, lockstep, 10%% loss, 50 ms delay)",
+        description="3 UAVs in a triangle (d_ref 1.5 m) on a circle, 30 s of sim time in lockstep "
+        "with 10%% loss and 50 ms delay on every UAV->UAV link; each UAV is its own "
+        "process. Writes metrics.json, ticks.csv and plots.",
+    )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<time>-demo)")
     p.set_defaults(func=_cmd_demo)

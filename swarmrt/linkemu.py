@@ -93,9 +93,12 @@ class LinkStats:
         lat = np.asarray(self.latency_s, dtype=float)
         q = np.quantile(lat, [0.5, 0.99]) if lat.size else (float("nan"), float("nan"))
         return {
-            "sent": self.sent, "delivered": self.delivered, "dropped_injected": self.dropped_injected,
+            "sent": self.sent,
+            "delivered": self.delivered,
+            "dropped_injected": self.dropped_injected,
             "loss_frac": self.dropped_injected / self.sent if self.sent else 0.0,
-            "latency_median_s": float(q[0]), "latency_p99_s": float(q[1]),
+            "latency_median_s": float(q[0]),
+            "latency_p99_s": float(q[1]),
         }
 
 

@@ -49,8 +49,16 @@ class AlignedNeighbour:
     rejected: bool = False
 
 
-def align_neighbour(nb: NeighbourInput, t: float, dt: float, horizon: int, d_min: float, sep_margin: float,
-                    stale_after: float, stale_margin: float) -> AlignedNeighbour | None:
+def align_neighbour(
+    nb: NeighbourInput,
+    t: float,
+    dt: float,
+    horizon: int,
+    d_min: float,
+    sep_margin: float,
+    stale_after: float,
+    stale_margin: float,
+) -> AlignedNeighbour | None:
     """Samples neighbour ``nb`` on ``t + k dt``, k = 0..horizon. None if nothing at all is known about it."""
     grid = t + dt * np.arange(horizon + 1)
     plan, rejected = nb.plan, False
@@ -58,8 +66,15 @@ def align_neighbour(nb: NeighbourInput, t: float, dt: float, horizon: int, d_min
         plan, rejected = None, True
     d_ref = float(nb.d_ref) if nb.d_ref is not None else 0.0
     if plan is not None and t - float(plan.t[0]) <= stale_after:
-        return AlignedNeighbour(nb.uav, plan.sample(grid), d_ref, d_min + sep_margin, nb.d_ref is not None,
-                                stale=False, rejected=rejected)
+        return AlignedNeighbour(
+            nb.uav,
+            plan.sample(grid),
+            d_ref,
+            d_min + sep_margin,
+            nb.d_ref is not None,
+            stale=False,
+            rejected=rejected,
+        )
     last = None
     if nb.last_pos is not None and np.all(np.isfinite(nb.last_pos)):
         last = np.asarray(nb.last_pos, dtype=float).reshape(3)
@@ -67,8 +82,15 @@ def align_neighbour(nb: NeighbourInput, t: float, dt: float, horizon: int, d_min
         last = plan.sample(np.array([t]))[0]
     if last is None:
         return None
-    return AlignedNeighbour(nb.uav, np.tile(last, (horizon + 1, 1)), d_ref, d_min + sep_margin + stale_margin,
-                            formation=False, stale=True, rejected=rejected)
+    return AlignedNeighbour(
+        nb.uav,
+        np.tile(last, (horizon + 1, 1)),
+        d_ref,
+        d_min + sep_margin + stale_margin,
+        formation=False,
+        stale=True,
+        rejected=rejected,
+    )
 
 
 def select_slots(aligned: list[AlignedNeighbour], p_i: np.ndarray, slots: int) -> list[AlignedNeighbour]:

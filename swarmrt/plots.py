@@ -93,7 +93,7 @@ def plot_distances(
     dref = d_ref_vector(pairs, d_ref) if d_ref is not None else np.full(len(pairs), np.nan)
     fig = _new_figure((7.5, 4.0))
     ax = fig.add_subplot()
-    for p, ((i, j), c) in enumerate(zip(pairs, _colors(len(pairs)))):
+    for p, ((i, j), c) in enumerate(zip(pairs, _colors(len(pairs)), strict=True)):
         ax.plot(t, dist[:, p], color=c, lw=1.5, label=f"d({i},{j})")
         if np.isfinite(dref[p]):
             ax.axhline(dref[p], color=c, ls="--", lw=1.0, alpha=0.8)

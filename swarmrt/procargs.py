@@ -36,8 +36,12 @@ def resolve(args: argparse.Namespace) -> ProcessArgs:
     if zcfg:
         bus = BusConfig(config_file=zcfg)
     else:
-        bus = BusConfig(mode="peer", listen=[args.listen] if args.listen else [], connect=list(args.connect),
-                        multicast_scouting=False)
+        bus = BusConfig(
+            mode="peer",
+            listen=[args.listen] if args.listen else [],
+            connect=list(args.connect),
+            multicast_scouting=False,
+        )
     return ProcessArgs(cfg, bus)
 
 

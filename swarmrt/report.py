@@ -34,8 +34,16 @@ def formation_metrics(t: np.ndarray, pos: np.ndarray, ref: np.ndarray, d_ref: np
     }
 
 
-def assemble(form: dict, d_min: float, reports: dict[int, Any], processes: list[dict], sim_time_s: float,
-             wall_time_s: float, decode_errors_supervisor: int = 0, extra: dict | None = None) -> dict:
+def assemble(
+    form: dict,
+    d_min: float,
+    reports: dict[int, Any],
+    processes: list[dict],
+    sim_time_s: float,
+    wall_time_s: float,
+    decode_errors_supervisor: int = 0,
+    extra: dict | None = None,
+) -> dict:
     """Full metrics.json. ``reports`` maps uav -> AgentReport-like object (attributes as in bus_schemas)."""
     per_uav, links = {}, {}
     ticks = misses = decode = 0
@@ -44,30 +52,44 @@ def assemble(form: dict, d_min: float, reports: dict[int, Any], processes: list[
         per_uav[str(uav)] = {
             "tracking_rmse_m": form["per_uav_tracking"][uav] if uav < len(form["per_uav_tracking"]) else None,
             "tick_ms": {"median": r.tick_ms_median, "p99": r.tick_ms_p99, "max": r.tick_ms_max},
+            "tick_cpu_ms": {"median": r.tick_cpu_ms_median, "p99": r.tick_cpu_ms_p99},
             "solve_ms": {"median": r.solve_ms_median, "p99": r.solve_ms_p99},
-            "deadline_misses": r.deadline_misses, "solver_failures": r.solver_failures,
-            "stale_neighbour_ticks": r.stale_neighbour_ticks, "rejected_plans": r.rejected_plans,
+            "deadline_misses": r.deadline_misses,
+            "solver_failures": r.solver_failures,
+            "stale_neighbour_ticks": r.stale_neighbour_ticks,
+            "rejected_plans": r.rejected_plans,
             "decode_errors": r.decode_errors,
-            "ticks": r.ticks, "torch_loaded": r.torch_loaded, "peak_rss_mb": r.peak_rss_mb,
+            "ticks": r.ticks,
+            "torch_loaded": r.torch_loaded,
+            "peak_rss_mb": r.peak_rss_mb,
         }
         ticks += r.ticks
         misses += r.deadline_misses
         decode += r.decode_errors
         for lk in r.links:
             links[f"{lk.src}->{lk.dst}"] = {
-                "sent": lk.sent, "received": lk.received, "delivered": lk.delivered,
-                "dropped_injected": lk.dropped_injected, "lost_real": lk.lost_real,
+                "sent": lk.sent,
+                "received": lk.received,
+                "delivered": lk.delivered,
+                "dropped_injected": lk.dropped_injected,
+                "lost_real": lk.lost_real,
                 "injected_loss_frac": lk.dropped_injected / lk.received if lk.received else None,
                 "latency_ms": {"median": lk.latency_ms_median, "p99": lk.latency_ms_p99},
             }
     out = {
-        "formation_rmse_m": form["formation_rmse_m"], "tracking_rmse_m": form["tracking_rmse_m"],
-        "min_separation_m": form["min_separation_m"], "d_min_m": d_min,
-        "min_separation_pair": form["min_separation_pair"], "min_separation_t_s": form["min_separation_t_s"],
-        "per_uav": per_uav, "links": links,
+        "formation_rmse_m": form["formation_rmse_m"],
+        "tracking_rmse_m": form["tracking_rmse_m"],
+        "min_separation_m": form["min_separation_m"],
+        "d_min_m": d_min,
+        "min_separation_pair": form["min_separation_pair"],
+        "min_separation_t_s": form["min_separation_t_s"],
+        "per_uav": per_uav,
+        "links": links,
         "decode_errors": decode + decode_errors_supervisor,
         "deadline_miss_rate": misses / ticks if ticks else None,
-        "processes": processes, "sim_time_s": sim_time_s, "wall_time_s": wall_time_s,
+        "processes": processes,
+        "sim_time_s": sim_time_s,
+        "wall_time_s": wall_time_s,
         "metrics_protocol": __doc__.strip(),
     }
     out.update(extra or {})

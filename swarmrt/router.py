@@ -47,8 +47,9 @@ def main(bus_cfg: BusConfig, swarm: str = "default", poll_s: float = 0.1) -> int
 
 
 if __name__ == "__main__":
-    parser = argparse.ArgumentParser(prog="python -m swarmrt.router",
-                                     description="ground-station zenoh router for a swarmrt deployment")
+    parser = argparse.ArgumentParser(
+        prog="python -m swarmrt.router", description="ground-station zenoh router for a swarmrt deployment"
+    )
     parser.add_argument("--zenoh-config", default=None, help="router JSON5 (e.g. deploy/zenoh/router.json5)")
     parser.add_argument("--listen", action="append", default=[], help="endpoint, e.g. tcp/0.0.0.0:7447")
     parser.add_argument("--swarm", default="default", help="swarm id of the liveliness token")

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bus_schemas import (AgentReport, AgentStatus, DroneState, FormationMetrics, Header, RunControl, keys)
+from bus_schemas import AgentReport, AgentStatus, DroneState, FormationMetrics, Header, RunControl, keys
 from swarmrt.bus import Bus
 from swarmrt.config import RunConfig
 from swarmrt.metrics import LiveMetrics
@@ -74,12 +74,18 @@ class Supervisor:
                 print(f"[supervisor] {live.status_line()}", flush=True)
                 snap = live.snapshot()
                 if all(np.isfinite([snap["formation_err_now"], snap["tracking_err_now"], snap["min_sep"]])):
-                    metrics_pub.put(FormationMetrics(
-                        header=Header(src="supervisor", seq=live.ticks, stamp=float(snap["t"])), t=float(snap["t"]),
-                        formation_err_m=float(snap["formation_err_now"]),
-                        tracking_err_m=float(snap["tracking_err_now"]), min_separation_m=float(snap["min_sep"])))
-            if done_at is not None and (len(self.reports) == self.M
-                                        or now - done_at > self.cfg.supervisor.final_timeout_s):
+                    metrics_pub.put(
+                        FormationMetrics(
+                            header=Header(src="supervisor", seq=live.ticks, stamp=float(snap["t"])),
+                            t=float(snap["t"]),
+                            formation_err_m=float(snap["formation_err_now"]),
+                            tracking_err_m=float(snap["tracking_err_now"]),
+                            min_separation_m=float(snap["min_sep"]),
+                        )
+                    )
+            if done_at is not None and (
+                len(self.reports) == self.M or now - done_at > self.cfg.supervisor.final_timeout_s
+            ):
                 break
             time.sleep(0.002 if done_at is None else 0.01)
         for _, s, _ in states.drain():
@@ -108,18 +114,38 @@ class Supervisor:
         if self.sim_pid is not None:
             procs.append({"role": "sim", "id": "sim", "pid": self.sim_pid})
         procs += [{"role": "agent", "id": uav, "pid": r.pid} for uav, r in sorted(self.reports.items())]
-        metrics = assemble(form, self.cfg.nmpc.d_min, self.reports, procs,
-                           float(ok.sum()) * self.cfg.nmpc.dt, wall_s, decode_errors,
-                           extra={"ticks_recorded": int(ok.sum()), "clock": self.cfg.clock})
-        write_run_folder(self.out, t=t, pos=pos, ref=ref, pairs=None, d_ref=d_ref, metrics=metrics,
-                         d_min=self.cfg.nmpc.d_min, plots=bool(ok.any()))
+        metrics = assemble(
+            form,
+            self.cfg.nmpc.d_min,
+            self.reports,
+            procs,
+            float(ok.sum()) * self.cfg.nmpc.dt,
+            wall_s,
+            decode_errors,
+            extra={"ticks_recorded": int(ok.sum()), "clock": self.cfg.clock},
+        )
+        write_run_folder(
+            self.out,
+            t=t,
+            pos=pos,
+            ref=ref,
+            pairs=None,
+            d_ref=d_ref,
+            metrics=metrics,
+            d_min=self.cfg.nmpc.d_min,
+            plots=bool(ok.any()),
+        )
         if not ok.any():
-            print(f"[supervisor] no complete tick was received; wrote {self.out}/metrics.json without plots",
-                  file=sys.stderr)
+            print(
+                f"[supervisor] no complete tick was received; wrote {self.out}/metrics.json without plots",
+                file=sys.stderr,
+            )
             return
-        print(f"[supervisor] wrote {self.out}/metrics.json: formation RMSE {form['formation_rmse_m']:.4f} m, "
-              f"tracking RMSE {form['tracking_rmse_m']:.4f} m, min separation {form['min_separation_m']:.3f} m",
-              flush=True)
+        print(
+            f"[supervisor] wrote {self.out}/metrics.json: formation RMSE {form['formation_rmse_m']:.4f} m, "
+            f"tracking RMSE {form['tracking_rmse_m']:.4f} m, min separation {form['min_separation_m']:.3f} m",
+            flush=True,
+        )
 
 
 def main(pa: ProcessArgs, out: Path) -> int:

@@ -27,7 +27,9 @@ class Trajectory4D:
         t = np.asarray(self.t, dtype=float).reshape(-1)
         pos = np.asarray(self.pos, dtype=float)
         if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] != t.shape[0] or t.shape[0] < 1:
-            raise ValueError(f"Trajectory4D needs t (T,) and pos (T, 3) with T >= 1, got {t.shape} and {pos.shape}")
+            raise ValueError(
+                f"Trajectory4D needs t (T,) and pos (T, 3) with T >= 1, got {t.shape} and {pos.shape}"
+            )
         if t.shape[0] > 1 and not np.all(np.diff(t) > 0):
             raise ValueError("Trajectory4D.t must be strictly increasing")
         vel = None
@@ -40,7 +42,7 @@ class Trajectory4D:
         object.__setattr__(self, "vel", vel)
 
     @classmethod
-    def from_grid(cls, t0: float, dt: float, pos: np.ndarray, vel: np.ndarray | None = None) -> "Trajectory4D":
+    def from_grid(cls, t0: float, dt: float, pos: np.ndarray, vel: np.ndarray | None = None) -> Trajectory4D:
         """Uniform grid ``t = t0 + k dt``, k = 0..T-1; pos (T, 3)."""
         pos = np.asarray(pos, dtype=float)
         return cls(t0 + dt * np.arange(pos.shape[0]), pos, vel)

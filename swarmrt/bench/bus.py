@@ -47,8 +47,15 @@ Got = tuple[int, int, float, float, float]  # kind, seq, a, b, local receive tim
 
 
 def _state(kind: int, seq: int, a: float, b: float, hdr: Header | None = None) -> DroneState:
-    return DroneState(header=hdr or Header(src="bench", seq=seq, stamp=b), uav=kind, k=seq, t=a,
-                      pos=(12.345678, -3.21, 1.5), vel=(8.0, 0.01, -0.02), acc=(0.1, 0.2, -0.3))
+    return DroneState(
+        header=hdr or Header(src="bench", seq=seq, stamp=b),
+        uav=kind,
+        k=seq,
+        t=a,
+        pos=(12.345678, -3.21, 1.5),
+        vel=(8.0, 0.01, -0.02),
+        acc=(0.1, 0.2, -0.3),
+    )
 
 
 def _payload_bytes() -> int:
@@ -188,8 +195,19 @@ class _Pair:
         try:
             self.ep = _endpoint(self.name, self.bus, self.port, self.peer, parent=True)
             self.child = subprocess.Popen(
-                [sys.executable, "-m", "swarmrt.bench.bus", "--echo", self.name, "--port", str(self.peer),
-                 "--connect", str(self.port)], stdout=subprocess.PIPE)
+                [
+                    sys.executable,
+                    "-m",
+                    "swarmrt.bench.bus",
+                    "--echo",
+                    self.name,
+                    "--port",
+                    str(self.peer),
+                    "--connect",
+                    str(self.port),
+                ],
+                stdout=subprocess.PIPE,
+            )
             assert self.child.stdout is not None
             ready, _, _ = select.select([self.child.stdout], [], [], 30.0)
             if not ready or self.child.stdout.readline().strip() != b"READY":
@@ -246,8 +264,13 @@ def _pingpong(ep: Any, n: int, period: float, warmup: int) -> dict[str, Any]:
             built.append(got[3] - got[2])
             oneway.append(got[3] - t_put)
             rtt.append(got[4] - t0)
-    return {"oneway": oneway, "built": built, "rtt": rtt, "lost": lost,
-            "rate": len(oneway) / (time.monotonic() - t_start)}
+    return {
+        "oneway": oneway,
+        "built": built,
+        "rtt": rtt,
+        "lost": lost,
+        "rate": len(oneway) / (time.monotonic() - t_start),
+    }
 
 
 def _flood(ep: Any, n: int) -> dict[str, float]:
@@ -279,37 +302,61 @@ def measure(transports: list[str], samples: int, max_samples: int, flood: int, r
             fast = _pingpong(ep, max_samples, 0.0, warmup=200)
             fl = _flood(ep, flood)
         for tag, res, thr in ((rate, slow, slow["rate"]), ("max", fast, fl["throughput"])):
-            row = {"name": name, "rate_hz": int(tag) if tag != "max" else "max", "samples": len(res["oneway"]),
-                   "lost": res["lost"], "oneway_ms": _quantiles(res["oneway"]),
-                   "oneway_incl_build_ms": _quantiles(res["built"]),
-                   "rtt_half_ms": _quantiles(res["rtt"], 0.5e3), "throughput_msgs_s": thr}
+            row = {
+                "name": name,
+                "rate_hz": int(tag) if tag != "max" else "max",
+                "samples": len(res["oneway"]),
+                "lost": res["lost"],
+                "oneway_ms": _quantiles(res["oneway"]),
+                "oneway_incl_build_ms": _quantiles(res["built"]),
+                "rtt_half_ms": _quantiles(res["rtt"], 0.5e3),
+                "throughput_msgs_s": thr,
+            }
             if tag == "max":
                 row["flood"] = {"sent": fl["sent"], "delivered": fl["delivered"]}
             rows.append(row)
-    med = {(r["name"], r["rate_hz"], f): r[f]["median"] for r in rows for f in ("oneway_ms", "oneway_incl_build_ms")}
+    med = {
+        (r["name"], r["rate_hz"], f): r[f]["median"]
+        for r in rows
+        for f in ("oneway_ms", "oneway_incl_build_ms")
+    }
     ours, raw = med.get(("swarmrt", int(rate), "oneway_ms")), med.get(("zenoh", int(rate), "oneway_ms"))
     ours_b, raw_b = (med.get((n, int(rate), "oneway_incl_build_ms")) for n in ("swarmrt", "zenoh"))
     ratio = ours / raw if ours is not None and raw else None
-    return {"transports": rows, "ratio_swarmrt_vs_zenoh_50hz": ratio, "payload_bytes": _payload_bytes(),
-            "ratio_incl_build_50hz": ours_b / raw_b if ours_b is not None and raw_b else None,
-            "method": "one-way = receiver CLOCK_MONOTONIC stamp after decode - sender stamp just before put() "
-                      "(oneway_incl_build_ms: - stamp before building the message)",
-            "targets": {"swarmrt_50hz_median_ms": 0.5, "ratio_vs_zenoh": 1.5,
-                        "met": bool(ours is not None and ours <= 0.5 and ratio is not None and ratio <= 1.5)}}
+    return {
+        "transports": rows,
+        "ratio_swarmrt_vs_zenoh_50hz": ratio,
+        "payload_bytes": _payload_bytes(),
+        "ratio_incl_build_50hz": ours_b / raw_b if ours_b is not None and raw_b else None,
+        "method": "one-way = receiver CLOCK_MONOTONIC stamp after decode - sender stamp just before put() "
+        "(oneway_incl_build_ms: - stamp before building the message)",
+        "targets": {
+            "swarmrt_50hz_median_ms": 0.5,
+            "ratio_vs_zenoh": 1.5,
+            "met": bool(ours is not None and ours <= 0.5 and ratio is not None and ratio <= 1.5),
+        },
+    }
 
 
 def _print_table(rep: dict[str, Any]) -> None:
     print(f"payload {rep['payload_bytes']} B; one-way latency [ms] (sender stamp -> receiver stamp)")
-    print(f"{'transport':<9} {'rate':>5} {'n':>6} {'median':>8} {'p90':>8} {'p99':>8} {'max':>8} "
-          f"{'+build':>8} {'rtt/2':>8} {'msgs/s':>9} {'lost':>5}")
+    print(
+        f"{'transport':<9} {'rate':>5} {'n':>6} {'median':>8} {'p90':>8} {'p99':>8} {'max':>8} "
+        f"{'+build':>8} {'rtt/2':>8} {'msgs/s':>9} {'lost':>5}"
+    )
     for r in rep["transports"]:
         o = r["oneway_ms"]
-        print(f"{r['name']:<9} {r['rate_hz']!s:>5} {r['samples']:>6} {o['median']:>8.3f} {o['p90']:>8.3f} "
-              f"{o['p99']:>8.3f} {o['max']:>8.3f} {r['oneway_incl_build_ms']['median']:>8.3f} "
-              f"{r['rtt_half_ms']['median']:>8.3f} {r['throughput_msgs_s']:>9.0f} {r['lost']:>5}")
+        print(
+            f"{r['name']:<9} {r['rate_hz']!s:>5} {r['samples']:>6} {o['median']:>8.3f} {o['p90']:>8.3f} "
+            f"{o['p99']:>8.3f} {o['max']:>8.3f} {r['oneway_incl_build_ms']['median']:>8.3f} "
+            f"{r['rtt_half_ms']['median']:>8.3f} {r['throughput_msgs_s']:>9.0f} {r['lost']:>5}"
+        )
     ratio, ratio_b = rep["ratio_swarmrt_vs_zenoh_50hz"], rep["ratio_incl_build_50hz"]
-    print(f"swarmrt/zenoh median ratio at 50 Hz: {ratio:.2f} (incl. message build: {ratio_b:.2f})"
-          if ratio and ratio_b else "ratio: n/a")
+    print(
+        f"swarmrt/zenoh median ratio at 50 Hz: {ratio:.2f} (incl. message build: {ratio_b:.2f})"
+        if ratio and ratio_b
+        else "ratio: n/a"
+    )
     print("targets (median <= 0.5 ms, ratio <= 1.5):", "met" if rep["targets"]["met"] else "MISSED")
 
 

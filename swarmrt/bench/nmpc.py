@@ -39,9 +39,13 @@ D_REF, DT = 1.5, 0.05
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", type=Path, default=None, help="write results to this JSON file")
-    p.add_argument("--steps", type=int, default=400, help="receding-horizon steps per loop (default 400 = 20 s)")
+    p.add_argument(
+        "--steps", type=int, default=400, help="receding-horizon steps per loop (default 400 = 20 s)"
+    )
     p.add_argument("--horizon-sweep", action="store_true", help="run the Fig. 6 horizon sweep instead")
-    p.add_argument("--duration", type=float, default=60.0, help="sweep: hover duration per N [s] (default 60)")
+    p.add_argument(
+        "--duration", type=float, default=60.0, help="sweep: hover duration per N [s] (default 60)"
+    )
     p.add_argument("--png", type=Path, default=None, help="sweep: plot path (default next to --json)")
     p.add_argument("--solvers", default=",".join(SOLVERS), help="comma list from rti,ipopt,fatrop,opti")
     p.add_argument("--seed", type=int, default=0, help="disturbance seed")
@@ -55,18 +59,29 @@ def _loop(cfg: NmpcConfig, ref: FormationReference, steps: int, seed: int, skip_
     skip = int(round(skip_s / cfg.dt))
     pairs = constrained_pairs(d_ref)
     return {
-        "N": cfg.horizon, "neighbours": M - 1, "uavs": M, "solver": cfg.solver, "steps": steps,
+        "N": cfg.horizon,
+        "neighbours": M - 1,
+        "uavs": M,
+        "solver": cfg.solver,
+        "steps": steps,
         "solve_ms": summarize(res.solve_ms.ravel()),
         "tracking_rmse_m": tracking_rmse(res.pos, res.ref, skip)[0],
         "formation_rmse_m": formation_rmse(res.pos, pairs, d_ref, skip),
-        "min_separation_m": min_separation(res.pos), "d_min_m": cfg.d_min,
-        "failures": int(res.failures), "fallback_ticks": int(np.sum(res.status != "ok")),
+        "min_separation_m": min_separation(res.pos),
+        "d_min_m": cfg.d_min,
+        "failures": int(res.failures),
+        "fallback_ticks": int(np.sum(res.status != "ok")),
     }
 
 
 def _machine() -> dict:
-    return {"python": sys.version.split()[0], "casadi": casadi.__version__, "platform": platform.platform(),
-            "cpus": __import__("os").cpu_count(), "threads": "casadi solvers single-threaded"}
+    return {
+        "python": sys.version.split()[0],
+        "casadi": casadi.__version__,
+        "platform": platform.platform(),
+        "cpus": __import__("os").cpu_count(),
+        "threads": "casadi solvers single-threaded",
+    }
 
 
 def run_main(args: argparse.Namespace) -> dict:
@@ -74,8 +89,9 @@ def run_main(args: argparse.Namespace) -> dict:
     rows = []
     jobs = [(N, M, s) for N, M in CONFIGS for s in solvers]
     for N, M, s in tqdm(jobs, desc="bench nmpc", unit="loop", file=sys.stderr):
-        ref = FormationReference(Circle(8.0, 3.0, 2.0), polygon_offsets(M, D_REF),
-                                 swap=[(0, 1, 4.0, 3.0), (0, 1, 11.0, 3.0)])
+        ref = FormationReference(
+            Circle(8.0, 3.0, 2.0), polygon_offsets(M, D_REF), swap=[(0, 1, 4.0, 3.0), (0, 1, 11.0, 3.0)]
+        )
         cfg = NmpcConfig(horizon=N, max_neighbours=M - 1, solver=s, dt=DT)
         rows.append(_loop(cfg, ref, args.steps, args.seed, skip_s=1.0))
     for r in rows:
@@ -84,8 +100,12 @@ def run_main(args: argparse.Namespace) -> dict:
         conv = next((q for q in same if q["solver"] == "ipopt"), None)
         r["speedup_vs_baseline"] = base["solve_ms"]["median"] / r["solve_ms"]["median"] if base else None
         r["tracking_rmse_vs_converged"] = r["tracking_rmse_m"] / conv["tracking_rmse_m"] if conv else None
-    return {"benchmark": "nmpc", "protocol": __doc__.split("Horizon sweep")[0].strip(), "machine": _machine(),
-            "configs": rows}
+    return {
+        "benchmark": "nmpc",
+        "protocol": __doc__.split("Horizon sweep")[0].strip(),
+        "machine": _machine(),
+        "configs": rows,
+    }
 
 
 def run_sweep(args: argparse.Namespace) -> dict:
@@ -96,22 +116,30 @@ def run_sweep(args: argparse.Namespace) -> dict:
         cfg = NmpcConfig(horizon=N, max_neighbours=2, dt=DT)
         rows.append(_loop(cfg, ref, steps, args.seed, skip_s=2.0))
         rows[-1]["speedup_vs_baseline"] = None
-    return {"benchmark": "nmpc-horizon-sweep", "protocol": __doc__.split("Horizon sweep")[1].strip(),
-            "machine": _machine(), "configs": rows}
+    return {
+        "benchmark": "nmpc-horizon-sweep",
+        "protocol": __doc__.split("Horizon sweep")[1].strip(),
+        "machine": _machine(),
+        "configs": rows,
+    }
 
 
 def _print(rows: list[dict]) -> None:
-    hdr = (f"{'N':>3} {'nbrs':>4} {'solver':>6} | {'min':>6} {'median':>7} {'p90':>6} {'p99':>6} {'max':>6} ms | "
-           f"{'track':>6} {'form':>6} {'minsep':>6} {'fail':>4} {'speedup':>7}")
+    hdr = (
+        f"{'N':>3} {'nbrs':>4} {'solver':>6} | {'min':>6} {'median':>7} {'p90':>6} {'p99':>6} {'max':>6} ms | "
+        f"{'track':>6} {'form':>6} {'minsep':>6} {'fail':>4} {'speedup':>7}"
+    )
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
         s = r["solve_ms"]
         sp = r.get("speedup_vs_baseline")
-        print(f"{r['N']:>3} {r['neighbours']:>4} {r['solver']:>6} | {s['min']:6.3f} {s['median']:7.3f} "
-              f"{s['p90']:6.3f} {s['p99']:6.3f} {s['max']:6.2f}    | {r['tracking_rmse_m']:6.3f} "
-              f"{r['formation_rmse_m']:6.3f} {r['min_separation_m']:6.3f} {r['failures']:>4} "
-              f"{'' if sp is None else f'{sp:6.1f}x':>7}")
+        print(
+            f"{r['N']:>3} {r['neighbours']:>4} {r['solver']:>6} | {s['min']:6.3f} {s['median']:7.3f} "
+            f"{s['p90']:6.3f} {s['p99']:6.3f} {s['max']:6.2f}    | {r['tracking_rmse_m']:6.3f} "
+            f"{r['formation_rmse_m']:6.3f} {r['min_separation_m']:6.3f} {r['failures']:>4} "
+            f"{'' if sp is None else f'{sp:6.1f}x':>7}"
+        )
     print(f"(metres; d_min = {rows[0]['d_min_m']} m)")
 
 
@@ -126,7 +154,12 @@ def run(args: argparse.Namespace) -> int:
 
         png = args.png or (args.json.with_suffix(".png") if args.json else Path("horizon_sweep.png"))
         rows = out["configs"]
-        plot_horizon_sweep([r["N"] for r in rows], [r["tracking_rmse_m"] for r in rows],
-                           [r["solve_ms"]["median"] for r in rows], png, realtime_ms=50.0)
+        plot_horizon_sweep(
+            [r["N"] for r in rows],
+            [r["tracking_rmse_m"] for r in rows],
+            [r["solve_ms"]["median"] for r in rows],
+            png,
+            realtime_ms=50.0,
+        )
         print(f"wrote {png}")
     return 0

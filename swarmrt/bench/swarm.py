@@ -9,21 +9,16 @@ DNMPC (GN-RTI + HPIPM, N = 16). Each agent keeps its K = ``--neighbours`` neares
 lockstep exact on a slow machine. Each run's folder is kept (``--out DIR/size-M``: logs, metrics.json).
 
 Figures per size, from the run's metrics.json. Tick = wall-clock ``perf_counter`` around
-``DroneAgent.tick`` (neighbour alignment + NMPC step + message build), solve = the solver call alone.
-metrics.json holds per-agent percentiles only, not the ticks, so ``median`` is the median over agents
-of the per-agent medians and ``p99`` the largest per-agent p99 (an upper bound of the pooled p99).
-``sim_over_wall`` = metrics' ``sim_time_s / wall_time_s`` (the supervisor's wall clock, which starts
-before the agents are ready, so it includes part of the start-up); ``sim_over_wall_ticking`` uses the
-wall time from the first tick (first supervisor status line) to the supervisor writing metrics.json, as
-seen by this bench (polled every 0.1 s).
-``agent_cpu_ms_per_tick``: CPU time (user + sys, from /proc, every thread of the agent process, zenoh's
-included) over the same interval, per tick; it also counts the agent's
-polling while it waits for the sim and its neighbours. Peak RSS is ``ru_maxrss`` of each agent.
+``DroneAgent.tick`` (neighbour alignment + NMPC step + message build), solve = the solver call alone,
+tick CPU = ``time.thread_time`` of the agent's thread over the same tick (what the tick costs, whatever
+else competes for the cores). metrics.json holds per-agent percentiles only, not the ticks, so
+``median`` is the median over agents of the per-agent medians and ``p99`` the largest per-agent p99 (an
+upper bound of the pooled p99). ``sim_over_wall`` = ``sim_time_s / wall_time_s``, the supervisor's wall
+clock from tick 0 to the last tick. Peak RSS is ``ru_maxrss`` of each agent.
 
 Caveat: with more processes than cores (M = 30 means 32 processes on a 2-core machine) every process
 waits for a core, so the wall-clock tick times grow with M through CPU contention alone (a tick that is
-preempted mid-way is counted in full); CPU time per tick is the fairer figure for "cost per agent", and
-the M = 10 vs M = 30 ratio should be read with that in mind. Each row records the 1-min load average
+preempted mid-way is counted in full); the tick CPU time is the fair figure for "cost per agent". Each row records the 1-min load average
 before and after its run: other work on the machine inflates every wall-clock figure too.
 """
 
@@ -33,7 +28,6 @@ import argparse
 import os
 import platform
 import sys
-import threading
 import time
 from importlib import metadata
 from pathlib import Path
@@ -59,23 +53,39 @@ def _sizes(text: str) -> list[int]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--sizes", type=_sizes, default=[3, 10, 30], help="comma list of swarm sizes (default 3,10,30)")
+    p.add_argument(
+        "--sizes", type=_sizes, default=[3, 10, 30], help="comma list of swarm sizes (default 3,10,30)"
+    )
     p.add_argument("--json", type=Path, default=None, help="write results to this JSON file")
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
     p.add_argument("--neighbours", type=int, default=6, help="nearest neighbours per agent, K (default 6)")
-    p.add_argument("--out", type=Path, default=None,
-                   help="keep the run folders under DIR/size-M (default runs/<time>-bench-swarm)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="extra config override for every run, e.g. --set nmpc.horizon=8 (repeatable)")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        help="keep the run folders under DIR/size-M (default runs/<time>-bench-swarm)",
+    )
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra config override for every run, e.g. --set nmpc.horizon=8 (repeatable)",
+    )
 
 
 def size_overrides(m: int, args: argparse.Namespace) -> list[str]:
     """``--set``-style overrides of the run with ``m`` UAVs (protocol in the module docstring)."""
     return [
-        "clock=lockstep", f"duration_s={args.duration:g}", f"scenario.name={SCENARIO}",
-        f"scenario.params.n_uav={m}", f"agent.max_neighbours={args.neighbours}",
-        f"sim.lockstep_timeout_s={LOCKSTEP_TIMEOUT_S:g}", f"agent.plan_wait_s={LOCKSTEP_TIMEOUT_S:g}",
-        f"sim.startup_timeout_s={STARTUP_TIMEOUT_S:g}", f"supervisor.final_timeout_s={FINAL_TIMEOUT_S:g}",
+        "clock=lockstep",
+        f"duration_s={args.duration:g}",
+        f"scenario.name={SCENARIO}",
+        f"scenario.params.n_uav={m}",
+        f"agent.max_neighbours={args.neighbours}",
+        f"sim.lockstep_timeout_s={LOCKSTEP_TIMEOUT_S:g}",
+        f"agent.plan_wait_s={LOCKSTEP_TIMEOUT_S:g}",
+        f"sim.startup_timeout_s={STARTUP_TIMEOUT_S:g}",
+        f"supervisor.final_timeout_s={FINAL_TIMEOUT_S:g}",
         *args.set,
     ]
 
@@ -89,8 +99,8 @@ def build_row(metrics: dict, uavs: int, neighbours: int, observed: dict | None =
     """One size's JSON row from a run's ``metrics.json`` dict (pure).
 
     ``neighbours`` is the requested K; the row's ``neighbours`` is min(K, M-1), checked against the
-    plan links of metrics.json. ``observed`` (optional) holds what the bench saw from outside: ``pids``
-    (role -> list of pids it started), ``ticking_wall_s``, ``cpu_s`` (agent pid -> CPU s while ticking).
+    plan links of metrics.json. ``observed`` (optional) holds ``pids``: role -> list of pids the bench
+    started, checked against the ones the processes reported.
     """
     observed = observed or {}
     per = metrics.get("per_uav", {})
@@ -119,7 +129,9 @@ def build_row(metrics: dict, uavs: int, neighbours: int, observed: dict | None =
     if {p.get("id") for p in roles["agent"]} != set(range(uavs)):
         problems.append("agent ids are not 0..M-1")
     if len(roles["sim"]) != 1 or len(roles["supervisor"]) != 1:
-        problems.append(f"{len(roles['sim'])} sim and {len(roles['supervisor'])} supervisor processes reported")
+        problems.append(
+            f"{len(roles['sim'])} sim and {len(roles['supervisor'])} supervisor processes reported"
+        )
     if len(set(pids)) != len(pids) or None in pids:
         problems.append("pids are not distinct")
     started = observed.get("pids")
@@ -134,28 +146,29 @@ def build_row(metrics: dict, uavs: int, neighbours: int, observed: dict | None =
         problems.append(f"plan links per agent {sorted(set(link_counts))}, expected {k_expected}")
 
     sim_s, wall_s = metrics.get("sim_time_s"), metrics.get("wall_time_s")
-    ticking = observed.get("ticking_wall_s")
-    cpu = observed.get("cpu_s") or {}
-    cpu_per_tick = []
-    for a, p in zip(agents, sorted(roles["agent"], key=lambda p: p.get("id"))):
-        c = cpu.get(p.get("pid"))
-        if c is not None and a.get("ticks"):
-            cpu_per_tick.append(1e3 * c / a["ticks"])
-    cpu_mean, cpu_max = _stats(cpu_per_tick)
-    steps = max(ticks) if ticks else 0
+    cmed = [
+        a["tick_cpu_ms"]["median"] for a in agents if (a.get("tick_cpu_ms") or {}).get("median") is not None
+    ]
+    cp99 = [a["tick_cpu_ms"]["p99"] for a in agents if (a.get("tick_cpu_ms") or {}).get("p99") is not None]
     return {
         "uavs": uavs,
         "neighbours": k_expected,
-        "agent_tick_ms": {"median": float(np.median(med)) if med else None,
-                          "p99": float(np.max(p99)) if p99 else None,
-                          "max": float(np.max(mx)) if mx else None},
-        "agent_solve_ms": {"median": float(np.median(smed)) if smed else None,
-                           "p99": float(np.max(sp99)) if sp99 else None},
-        "agent_cpu_ms_per_tick": {"mean": cpu_mean, "max": cpu_max} if cpu_per_tick else None,
+        "agent_tick_ms": {
+            "median": float(np.median(med)) if med else None,
+            "p99": float(np.max(p99)) if p99 else None,
+            "max": float(np.max(mx)) if mx else None,
+        },
+        "agent_solve_ms": {
+            "median": float(np.median(smed)) if smed else None,
+            "p99": float(np.max(sp99)) if sp99 else None,
+        },
+        "agent_tick_cpu_ms": {
+            "median": float(np.median(cmed)) if cmed else None,
+            "p99": float(np.max(cp99)) if cp99 else None,
+        },
         "sim_over_wall": sim_s / wall_s if sim_s and wall_s else None,
-        "sim_over_wall_ticking": sim_s / ticking if sim_s and ticking else None,
-        "wall_ms_per_step": 1e3 * ticking / steps if ticking and steps else None,
-        "sim_time_s": sim_s, "wall_time_s": wall_s, "ticking_wall_s": ticking,
+        "sim_time_s": sim_s,
+        "wall_time_s": wall_s,
         "peak_rss_mb_per_agent": rss_mean,
         "peak_rss_mb_per_agent_max": rss_max,
         "processes": len(set(pids)),
@@ -184,13 +197,15 @@ def compare(rows: list[dict], small: int = COMPARE[0], large: int = COMPARE[1]) 
     if small not in by or large not in by:
         return None
     a, b = by[small], by[large]
-    cpu_a, cpu_b = a.get("agent_cpu_ms_per_tick") or {}, b.get("agent_cpu_ms_per_tick") or {}
+    cpu_a, cpu_b = a.get("agent_tick_cpu_ms") or {}, b.get("agent_tick_cpu_ms") or {}
     return {
-        "small": small, "large": large, "neighbours": [a["neighbours"], b["neighbours"]],
+        "small": small,
+        "large": large,
+        "neighbours": [a["neighbours"], b["neighbours"]],
         "tick_median_ratio": _ratio(a["agent_tick_ms"]["median"], b["agent_tick_ms"]["median"]),
         "tick_p99_ratio": _ratio(a["agent_tick_ms"]["p99"], b["agent_tick_ms"]["p99"]),
         "solve_median_ratio": _ratio(a["agent_solve_ms"]["median"], b["agent_solve_ms"]["median"]),
-        "cpu_per_tick_ratio": _ratio(cpu_a.get("mean"), cpu_b.get("mean")),
+        "tick_cpu_median_ratio": _ratio(cpu_a.get("median"), cpu_b.get("median")),
         "peak_rss_ratio": _ratio(a["peak_rss_mb_per_agent"], b["peak_rss_mb_per_agent"]),
     }
 
@@ -202,74 +217,16 @@ def compare_line(c: dict | None) -> str:
     def f(x):
         return "n/a" if x is None else f"{x:.2f}x"
 
-    return (f"per-agent cost M={c['large']} / M={c['small']} (K = {c['neighbours'][1]} / {c['neighbours'][0]}): "
-            f"tick median {f(c['tick_median_ratio'])}, tick p99 {f(c['tick_p99_ratio'])}, solve median "
-            f"{f(c['solve_median_ratio'])}, CPU per tick {f(c['cpu_per_tick_ratio'])}, peak RSS "
-            f"{f(c['peak_rss_ratio'])} (wall-clock figures include CPU contention: "
-            f"{os.cpu_count()} cores here)")
+    return (
+        f"per-agent cost M={c['large']} / M={c['small']} (K = {c['neighbours'][1]} / {c['neighbours'][0]}): "
+        f"tick median {f(c['tick_median_ratio'])}, tick p99 {f(c['tick_p99_ratio'])}, solve median "
+        f"{f(c['solve_median_ratio'])}, tick CPU median {f(c['tick_cpu_median_ratio'])}, peak RSS "
+        f"{f(c['peak_rss_ratio'])} (wall-clock figures include CPU contention: "
+        f"{os.cpu_count()} cores here)"
+    )
 
 
 # ---------------------------------------------------------------------------------------------- running
-def _cpu_s(pid: int) -> float | None:
-    """utime + stime of ``pid`` [s] from /proc, None once it is gone (or on a system without /proc)."""
-    try:
-        with open(f"/proc/{pid}/stat", "rb") as fh:
-            fields = fh.read().rsplit(b")", 1)[1].split()
-    except (OSError, IndexError):
-        return None
-    if fields[0] == b"Z":
-        return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
-class _Watch(threading.Thread):
-    """Samples the agents' CPU time from outside and marks the ticking phase: from the supervisor's first
-    status line (printed after tick 0) to the appearance of metrics.json (all final reports in)."""
-
-    def __init__(self, launcher, period: float = 0.1) -> None:
-        super().__init__(daemon=True)
-        self.launcher, self.period = launcher, period
-        self.halt = threading.Event()
-        self.first_tick: float | None = None
-        self.end: float | None = None
-        self.cpu0: dict[int, float] = {}
-        self.cpu1: dict[int, float] = {}
-        self.cpu_last: dict[int, float] = {}
-
-    def run(self) -> None:
-        kids = self.launcher.children
-        sup = next(c for c in kids if c.role == "supervisor")
-        metrics = self.launcher.out / "metrics.json"
-        agents = [c.proc.pid for c in kids if c.role == "agent"]
-        while not self.halt.is_set():
-            now = time.time()
-            for pid in agents:
-                c = _cpu_s(pid)
-                if c is not None:
-                    self.cpu_last[pid] = c
-            if self.first_tick is None:
-                try:
-                    seen = b"[supervisor] t=" in sup.log.read_bytes()
-                except OSError:
-                    seen = False
-                if seen:
-                    self.first_tick = now
-                    self.cpu0 = dict(self.cpu_last)
-            elif self.end is None and metrics.is_file():
-                self.end = metrics.stat().st_mtime
-                self.cpu1 = dict(self.cpu_last)
-            self.halt.wait(self.period)
-
-    def observed(self) -> dict:
-        out: dict = {}
-        if self.first_tick is not None and self.end is not None and self.end > self.first_tick:
-            out["ticking_wall_s"] = self.end - self.first_tick
-        last = self.cpu1 or self.cpu_last
-        if self.cpu0:
-            out["cpu_s"] = {pid: last[pid] - c0 for pid, c0 in self.cpu0.items() if pid in last}
-        return out
-
-
 def run_size(m: int, args: argparse.Namespace, out: Path) -> dict:
     import json
 
@@ -283,31 +240,31 @@ def run_size(m: int, args: argparse.Namespace, out: Path) -> dict:
     if cfg.n_uav != m:
         return failed_row(m, args.neighbours, f"scenario has {cfg.n_uav} UAVs, asked for {m}")
     launcher = Launcher(cfg, out, quiet=True)
-    watch = None
     load0 = _loadavg()
     t0 = time.monotonic()
     try:
         launcher.start()
-        watch = _Watch(launcher)
-        watch.start()
         rc = launcher.wait()
     finally:
-        if watch is not None:
-            watch.halt.set()
-            watch.join()
         launcher.stop()
     total = time.monotonic() - t0
     load = {"loadavg_1min_before": load0, "loadavg_1min_after": _loadavg()}
     path = out / "metrics.json"
     if rc != 0 or not path.is_file():
         bad = [c for c in launcher.children if c.proc.returncode not in (0, None)]
-        what = f"{bad[0].name} exited {bad[0].proc.returncode}: {tail(bad[0].log, 5)}" if bad else "no metrics.json"
+        what = (
+            f"{bad[0].name} exited {bad[0].proc.returncode}: {tail(bad[0].log, 5)}"
+            if bad
+            else "no metrics.json"
+        )
         row = failed_row(m, args.neighbours, f"run failed (rc {rc}): {what}")
         row.update(run_dir=str(out), total_wall_s=total, **load)
         return row
-    observed = watch.observed() if watch else {}
-    observed["pids"] = {r: [c.proc.pid for c in launcher.children if c.role == r]
-                        for r in ("agent", "sim", "supervisor")}
+    observed = {
+        "pids": {
+            r: [c.proc.pid for c in launcher.children if c.role == r] for r in ("agent", "sim", "supervisor")
+        }
+    }
     row = build_row(json.loads(path.read_text()), m, args.neighbours, observed)
     row.update(run_dir=str(out), total_wall_s=total, **load)
     return row
@@ -331,9 +288,16 @@ def _machine() -> dict:
         affinity = len(os.sched_getaffinity(0))
     except AttributeError:
         affinity = None
-    return {"python": sys.version.split()[0], "platform": platform.platform(), "cpus": os.cpu_count(),
-            "cpus_usable": affinity, "git": _git(), "casadi": ver("casadi"), "zenoh": ver("eclipse-zenoh"),
-            "threads": "casadi solvers single-threaded; one process per agent"}
+    return {
+        "python": sys.version.split()[0],
+        "platform": platform.platform(),
+        "cpus": os.cpu_count(),
+        "cpus_usable": affinity,
+        "git": _git(),
+        "casadi": ver("casadi"),
+        "zenoh": ver("eclipse-zenoh"),
+        "threads": "casadi solvers single-threaded; one process per agent",
+    }
 
 
 def _git() -> str | None:
@@ -342,18 +306,32 @@ def _git() -> str | None:
 
     root = Path(__file__).resolve().parents[2]
     try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True, text=True,
-                              timeout=5, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, timeout=5, check=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return None
     return head + ("+dirty" if dirty else "")
 
 
 def _print(rows: list[dict], cmp: dict | None) -> None:
-    hdr = (f"{'M':>4} {'K':>2} {'procs':>5} | {'tick med':>8} {'p99':>7} | {'solve med':>9} {'p99':>6} | "
-           f"{'cpu/tick':>8} | {'sim/wall':>8} {'(ticking)':>9} | {'RSS mean':>8} {'max':>6} MB | ok")
+    hdr = (
+        f"{'M':>4} {'K':>2} {'procs':>5} | {'tick med':>8} {'p99':>7} | {'solve med':>9} {'p99':>6} | "
+        f"{'cpu med':>7} {'p99':>6} | {'sim/wall':>8} | {'RSS mean':>8} {'max':>6} MB | ok"
+    )
     print(hdr)
     print("-" * len(hdr))
 
@@ -364,15 +342,19 @@ def _print(rows: list[dict], cmp: dict | None) -> None:
         if "error" in r:
             print(f"{r['uavs']:>4} {r['neighbours']:>2}  FAILED: {r['error']}")
             continue
-        t, s, c = r["agent_tick_ms"], r["agent_solve_ms"], r.get("agent_cpu_ms_per_tick") or {}
-        print(f"{r['uavs']:>4} {r['neighbours']:>2} {r['processes']:>5} | {f(t['median'], 8)} {f(t['p99'], 7)} | "
-              f"{f(s['median'], 9)} {f(s['p99'], 6)} | {f(c.get('mean'), 8)} | {f(r['sim_over_wall'], 8)} "
-              f"{f(r['sim_over_wall_ticking'], 9)} | {f(r['peak_rss_mb_per_agent'], 8, 1)} "
-              f"{f(r['peak_rss_mb_per_agent_max'], 6, 1)}    | {'yes' if r['processes_ok'] else 'NO'}")
+        t, s, c = r["agent_tick_ms"], r["agent_solve_ms"], r.get("agent_tick_cpu_ms") or {}
+        print(
+            f"{r['uavs']:>4} {r['neighbours']:>2} {r['processes']:>5} | {f(t['median'], 8)} {f(t['p99'], 7)} | "
+            f"{f(s['median'], 9)} {f(s['p99'], 6)} | {f(c.get('median'), 7)} {f(c.get('p99'), 6)} | "
+            f"{f(r['sim_over_wall'], 8)} | {f(r['peak_rss_mb_per_agent'], 8, 1)} "
+            f"{f(r['peak_rss_mb_per_agent_max'], 6, 1)}    | {'yes' if r['processes_ok'] else 'NO'}"
+        )
         for p in r.get("problems", []):
             print(f"      problem: {p}")
-    print("(ms; tick/solve median = median of per-agent medians, p99 = largest per-agent p99; cpu/tick = mean "
-          "over agents of process CPU per tick; wall-clock figures include CPU contention)")
+    print(
+        "(ms; median = median of per-agent medians, p99 = largest per-agent p99; tick and solve are wall "
+        "clock and include CPU contention, cpu is the agent thread's CPU time per tick)"
+    )
     print(compare_line(cmp))
 
 
@@ -387,10 +369,19 @@ def run(args: argparse.Namespace) -> int:
         rows.append(run_size(m, args, root / f"size-{m}"))
     bar.close()
     cmp = compare(rows)
-    out = {"benchmark": "swarm", "scenario": SCENARIO, "duration_s": args.duration,
-           "neighbours_requested": args.neighbours, "overrides": list(args.set),
-           "sizes": rows, "compare": cmp, "compare_text": compare_line(cmp),
-           "protocol": __doc__.strip(), "machine": _machine(), "runs": str(root)}
+    out = {
+        "benchmark": "swarm",
+        "scenario": SCENARIO,
+        "duration_s": args.duration,
+        "neighbours_requested": args.neighbours,
+        "overrides": list(args.set),
+        "sizes": rows,
+        "compare": cmp,
+        "compare_text": compare_line(cmp),
+        "protocol": __doc__.strip(),
+        "machine": _machine(),
+        "runs": str(root),
+    }
     _print(rows, cmp)
     print(f"run folders in {root}/")
     if args.json:

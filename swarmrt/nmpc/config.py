@@ -43,16 +43,20 @@ class NmpcConfig(BaseModel):
     stale_margin: float = Field(0.3, ge=0, description="extra separation around a stale neighbour [m]")
     solver: SolverName = "rti"
     rti_iterations: int = Field(2, ge=1, le=5, description="max Gauss-Newton iterations per tick (rti)")
-    rti_tol: float = Field(0.5, ge=0, description="rti: another iteration while a force step exceeds this [N]")
+    rti_tol: float = Field(
+        0.5, ge=0, description="rti: another iteration while a force step exceeds this [N]"
+    )
     weights: NmpcWeights = NmpcWeights()
 
     @model_validator(mode="after")
-    def _check_bounds(self) -> "NmpcConfig":
-        for a, (lo, hi) in enumerate(zip(self.u_min, self.u_max)):
+    def _check_bounds(self) -> NmpcConfig:
+        for a, (lo, hi) in enumerate(zip(self.u_min, self.u_max, strict=True)):
             if not lo < hi:
                 raise ValueError(f"u_min[{a}]={lo} must be < u_max[{a}]={hi}")
         hover = self.mass * self.g0
         if not self.u_min[2] <= hover <= self.u_max[2]:
-            raise ValueError(f"hover force {hover:.3f} N is outside [u_min[2], u_max[2]]"
-                             f" = [{self.u_min[2]}, {self.u_max[2]}]")
+            raise ValueError(
+                f"hover force {hover:.3f} N is outside [u_min[2], u_max[2]]"
+                f" = [{self.u_min[2]}, {self.u_max[2]}]"
+            )
         return self

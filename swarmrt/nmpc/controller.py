@@ -15,8 +15,8 @@ Fallback commands are clipped to the input bounds.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
@@ -79,8 +79,14 @@ class NmpcController:
         self._prev, self._w, self._lam = None, None, None
 
     # ------------------------------------------------------------------ public
-    def step(self, t: float, x0: np.ndarray, x_ref: np.ndarray, neighbours: Sequence[NeighbourInput] = (),
-             delta: np.ndarray | None = None) -> NmpcResult:
+    def step(
+        self,
+        t: float,
+        x0: np.ndarray,
+        x_ref: np.ndarray,
+        neighbours: Sequence[NeighbourInput] = (),
+        delta: np.ndarray | None = None,
+    ) -> NmpcResult:
         """One receding-horizon step at absolute time ``t`` [s].
 
         x0 (6,) measured state; x_ref (N+1, 6) reference on ``t + k dt``; delta (T, 3) residual forecast
@@ -113,8 +119,17 @@ class NmpcController:
             return res
         xs, us, ss = self.layout.split_w(out.w)
         self._w, self._lam = out.w, out.lam_g
-        res = NmpcResult(us[0].copy(), xs, us, t, "ok", solve_ms, out.iterations,
-                         float(ss.max()) if ss.size else 0.0, aligned)
+        res = NmpcResult(
+            us[0].copy(),
+            xs,
+            us,
+            t,
+            "ok",
+            solve_ms,
+            out.iterations,
+            float(ss.max()) if ss.size else 0.0,
+            aligned,
+        )
         self._prev = res
         return res
 
@@ -144,7 +159,7 @@ class NmpcController:
         delta = np.asarray(delta, dtype=float)
         out = np.empty((self.N, NU))
         out[: delta.shape[0]] = delta
-        out[delta.shape[0]:] = delta[-1]
+        out[delta.shape[0] :] = delta[-1]
         return out
 
     def _align(self, t, x0, neighbours) -> list[AlignedNeighbour]:

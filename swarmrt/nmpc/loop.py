@@ -9,8 +9,8 @@ nominal model.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -34,9 +34,15 @@ class LoopResult:
     failures: int
 
 
-def run_loop(cfg: NmpcConfig, reference: Reference, plant: World, steps: int, d_ref: np.ndarray,
-             neighbours_of: Callable[[int], list[int]] | None = None,
-             known_residual: Callable[[int, World], np.ndarray | None] | None = None) -> LoopResult:
+def run_loop(
+    cfg: NmpcConfig,
+    reference: Reference,
+    plant: World,
+    steps: int,
+    d_ref: np.ndarray,
+    neighbours_of: Callable[[int], list[int]] | None = None,
+    known_residual: Callable[[int, World], np.ndarray | None] | None = None,
+) -> LoopResult:
     """Runs ``steps`` ticks from the plant's current state.
 
     d_ref (M, M) desired pair distances (<= 0: not a formation pair); neighbours_of(i) -> ids (default all
@@ -55,8 +61,10 @@ def run_loop(cfg: NmpcConfig, reference: Reference, plant: World, steps: int, d_
         new_plans: list[Trajectory4D | None] = [None] * M
         for i, c in enumerate(ctrls):
             x_ref = reference(i, t + grid)
-            nb = [NeighbourInput(j, plans[j], d_ref[i, j] if d_ref[i, j] > 0 else None, x[j, :3], t)
-                  for j in nbrs(i)]
+            nb = [
+                NeighbourInput(j, plans[j], d_ref[i, j] if d_ref[i, j] > 0 else None, x[j, :3], t)
+                for j in nbrs(i)
+            ]
             r = c.step(t, x[i], x_ref, nb, None if known_residual is None else known_residual(i, plant))
             u[i], solve[k, i], status[k, i] = r.u0, r.solve_ms, r.status
             if np.all(np.isfinite(r.x_plan)):

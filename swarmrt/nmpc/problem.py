@@ -81,8 +81,9 @@ class OcpLayout:
     @cached_property
     def z_idx(self) -> np.ndarray:
         """(N, nz) positions of the stage inputs [u, s] in w."""
-        return np.array([np.arange(self.z_index(k).start, self.z_index(k).stop) for k in range(self.N)],
-                        dtype=int).reshape(self.N, self.nz)
+        return np.array(
+            [np.arange(self.z_index(k).start, self.z_index(k).stop) for k in range(self.N)], dtype=int
+        ).reshape(self.N, self.nz)
 
     def split_w(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """w (nw,) -> states (N+1, 6), forces (N, 3), slacks (N, ns)."""
@@ -98,8 +99,9 @@ class OcpLayout:
 
     def pack_p(self, x_ref, u_ff, delta, p_nb, d_ref, d_sep, m_form, m_sep) -> np.ndarray:
         """Shapes: x_ref (N+1,6), u_ff (N,3), delta (N,3), p_nb (n_nb,N+1,3), the rest (n_nb,)."""
-        return np.concatenate([np.ravel(x_ref), np.ravel(u_ff), np.ravel(delta), np.ravel(p_nb),
-                               d_ref, d_sep, m_form, m_sep]).astype(float)
+        return np.concatenate(
+            [np.ravel(x_ref), np.ravel(u_ff), np.ravel(delta), np.ravel(p_nb), d_ref, d_sep, m_form, m_sep]
+        ).astype(float)
 
     def unpack_p(self, P):
         """Symbolic or numeric P -> the same pieces as :meth:`pack_p` (as column blocks)."""
@@ -108,7 +110,7 @@ class OcpLayout:
 
         def take(m):
             nonlocal o
-            out = P[o:o + m]
+            out = P[o : o + m]
             o += m
             return out
 
@@ -155,10 +157,11 @@ def build_expressions(cfg: NmpcConfig) -> OcpExpressions:
     x_ref = ca.reshape(x_ref, NX, N + 1)
     u_ff = ca.reshape(u_ff, NU, N)
     delta = ca.reshape(delta, NU, N)
+
     # p_nb was raveled from (n, N+1, 3): element (j, k, a) at j*(N+1)*3 + k*3 + a
     def p_j(j, k):
         s = (j * (N + 1) + k) * 3
-        return p_nb[s:s + 3]
+        return p_nb[s : s + 3]
 
     sq = np.sqrt
     res, g, lbg, ubg, ng_stage = [], [], [], [], []
@@ -178,7 +181,7 @@ def build_expressions(cfg: NmpcConfig) -> OcpExpressions:
         if n:
             res.append(sq(wt.slack_l2) * sk)
             zs = lay.z_index(k)
-            lin[zs.start + NU:zs.stop] = wt.slack_l1
+            lin[zs.start + NU : zs.stop] = wt.slack_l1
         x_next = step_ca(params, xk, uk, delta[:, k], cfg.dt)
         g.append(w[lay.x_index(k + 1)] - x_next)  # gap: x_{k+1} - f_d(x_k, u_k)  (fatrop needs this sign)
         lbg += [0.0] * NX
@@ -189,8 +192,9 @@ def build_expressions(cfg: NmpcConfig) -> OcpExpressions:
         ubg += [np.inf] * n
         ng_stage.append(n)
     ng_stage.append(0)
-    return OcpExpressions(lay, w, P, ca.vertcat(*res), lin, ca.vertcat(*g), np.array(lbg), np.array(ubg),
-                          ng_stage)
+    return OcpExpressions(
+        lay, w, P, ca.vertcat(*res), lin, ca.vertcat(*g), np.array(lbg), np.array(ubg), ng_stage
+    )
 
 
 def variable_bounds(lay: OcpLayout, x0: np.ndarray, u_min, u_max) -> tuple[np.ndarray, np.ndarray]:
@@ -199,9 +203,9 @@ def variable_bounds(lay: OcpLayout, x0: np.ndarray, u_min, u_max) -> tuple[np.nd
     ubw = np.full(lay.nw, np.inf)
     for k in range(lay.N):
         zs = lay.z_index(k)
-        lbw[zs.start:zs.start + NU] = u_min
-        ubw[zs.start:zs.start + NU] = u_max
-        lbw[zs.start + NU:zs.stop] = 0.0
+        lbw[zs.start : zs.start + NU] = u_min
+        ubw[zs.start : zs.start + NU] = u_max
+        lbw[zs.start + NU : zs.stop] = 0.0
     lbw[lay.x_index(0)] = x0
     ubw[lay.x_index(0)] = x0
     return lbw, ubw

@@ -48,12 +48,24 @@ class RtiSolver:
         self._u_idx = ocp.layout.z_idx[:, :3].ravel()
         w, P = ocp.w, ocp.P
         jr = ca.jacobian(ocp.residual, w)
-        qp_data = ca.Function("qp_data", [w, P], [ca.mtimes(jr.T, jr), ca.mtimes(jr.T, ocp.residual)
-                                                  + ca.DM(ocp.lin_cost), ca.jacobian(ocp.g, w), ocp.g])
+        qp_data = ca.Function(
+            "qp_data",
+            [w, P],
+            [
+                ca.mtimes(jr.T, jr),
+                ca.mtimes(jr.T, ocp.residual) + ca.DM(ocp.lin_cost),
+                ca.jacobian(ocp.g, w),
+                ocp.g,
+            ],
+        )
         lay = ocp.layout
         opts = {
-            "N": lay.N, "nx": [NX] * (lay.N + 1), "nu": [lay.nz] * lay.N + [0], "ng": ocp.ng_stage,
-            "inf": HPIPM_INF, "error_on_fail": False,
+            "N": lay.N,
+            "nx": [NX] * (lay.N + 1),
+            "nu": [lay.nz] * lay.N + [0],
+            "ng": ocp.ng_stage,
+            "inf": HPIPM_INF,
+            "error_on_fail": False,
             "hpipm": {"mode": "speed", "mu0": 1e2, "iter_max": 50, "abs_form": 1},
         }
         qp = ca.conic("rti_qp", "hpipm", {"h": qp_data.sparsity_out(0), "a": qp_data.sparsity_out(2)}, opts)
@@ -64,8 +76,13 @@ class RtiSolver:
         sol = qp(h=h, g=grad, a=a, lba=lba, uba=uba, lbx=lb - W, ubx=ub - W)
         dw, adw = sol["x"], ca.mtimes(a, sol["x"])
         viol = ca.mmax(ca.vertcat(lba - adw, adw - uba, lb - W - dw, dw - (ub - W)))
-        self._step = ca.Function("rti_step", [W, Pm, lb, ub], [W + dw, sol["lam_a"], viol],
-                                 ["w", "p", "lbw", "ubw"], ["w_next", "lam_g", "viol"])
+        self._step = ca.Function(
+            "rti_step",
+            [W, Pm, lb, ub],
+            [W + dw, sol["lam_a"], viol],
+            ["w", "p", "lbw", "ubw"],
+            ["w_next", "lam_g", "viol"],
+        )
         # Zero-copy evaluation: numpy <-> DM conversion costs ~50 us per argument, the whole QP ~300 us.
         self._in = [np.zeros(lay.nw), np.zeros(lay.np_), np.zeros(lay.nw), np.zeros(lay.nw)]
         self._out = [np.zeros(lay.nw), np.zeros(ocp.g.shape[0]), np.zeros(1)]
@@ -75,8 +92,14 @@ class RtiSolver:
         for i, arr in enumerate(self._out):
             self._buf.set_res(i, memoryview(arr))
 
-    def solve(self, w0: np.ndarray, P: np.ndarray, lbw: np.ndarray, ubw: np.ndarray,
-              lam_g0: np.ndarray | None = None) -> SolveOutput:
+    def solve(
+        self,
+        w0: np.ndarray,
+        P: np.ndarray,
+        lbw: np.ndarray,
+        ubw: np.ndarray,
+        lam_g0: np.ndarray | None = None,
+    ) -> SolveOutput:
         w_in, p_in, lb_in, ub_in = self._in
         w_next, lam, viol = self._out
         np.clip(w0, lbw, ubw, out=w_in)
@@ -85,8 +108,9 @@ class RtiSolver:
             self._eval()
             v = float(viol[0])
             if not (np.isfinite(v) and v <= self.FEAS_TOL and np.all(np.isfinite(w_next))):
-                return SolveOutput(w_in.copy(), False, f"hpipm: QP step infeasible or NaN (violation {v:.3g})",
-                                   it + 1)
+                return SolveOutput(
+                    w_in.copy(), False, f"hpipm: QP step infeasible or NaN (violation {v:.3g})", it + 1
+                )
             step = float(np.max(np.abs(w_next[self._u_idx] - w_in[self._u_idx])))
             w_in[:] = w_next
             if step <= self.tol:  # the Gauss-Newton step on the forces is small: linearisation is good
@@ -100,16 +124,32 @@ class NlpSolver:
         self.ocp, self.name = ocp, solver
         nlp = {"x": ocp.w, "p": ocp.P, "f": ocp.objective, "g": ocp.g}
         if solver == "ipopt":
-            opts = {"print_time": False, "error_on_fail": False,
-                    "ipopt": {"print_level": 0, "sb": "yes", "tol": 1e-8, "acceptable_tol": 1e-6,
-                              "max_iter": 200, "warm_start_init_point": "yes", "mu_init": 1e-3,
-                              "warm_start_bound_push": 1e-6, "warm_start_mult_bound_push": 1e-6,
-                              "hessian_approximation": "exact", "linear_solver": "mumps"}}
+            opts = {
+                "print_time": False,
+                "error_on_fail": False,
+                "ipopt": {
+                    "print_level": 0,
+                    "sb": "yes",
+                    "tol": 1e-8,
+                    "acceptable_tol": 1e-6,
+                    "max_iter": 200,
+                    "warm_start_init_point": "yes",
+                    "mu_init": 1e-3,
+                    "warm_start_bound_push": 1e-6,
+                    "warm_start_mult_bound_push": 1e-6,
+                    "hessian_approximation": "exact",
+                    "linear_solver": "mumps",
+                },
+            }
         elif solver == "fatrop":
             equality = [bool(v) for v in np.isfinite(ocp.ubg) & (ocp.lbg == ocp.ubg)]
-            opts = {"print_time": False, "error_on_fail": False, "structure_detection": "auto",
-                    "equality": equality,
-                    "fatrop": {"print_level": 0, "tol": 1e-8, "max_iter": 200}}
+            opts = {
+                "print_time": False,
+                "error_on_fail": False,
+                "structure_detection": "auto",
+                "equality": equality,
+                "fatrop": {"print_level": 0, "tol": 1e-8, "max_iter": 200},
+            }
         else:
             raise ValueError(f"nmpc.solver: unknown NLP solver {solver!r}")
         self._nlp = ca.nlpsol(f"nmpc_{solver}", solver, nlp, opts)
@@ -123,8 +163,13 @@ class NlpSolver:
         st = self._nlp.stats()
         w = np.asarray(sol["x"]).ravel()
         ok = bool(st.get("success", False)) and bool(np.all(np.isfinite(w)))
-        return SolveOutput(w, ok, str(st.get("return_status", "")), int(st.get("iter_count", 0)),
-                           np.asarray(sol["lam_g"]).ravel())
+        return SolveOutput(
+            w,
+            ok,
+            str(st.get("return_status", "")),
+            int(st.get("iter_count", 0)),
+            np.asarray(sol["lam_g"]).ravel(),
+        )
 
 
 class OptiBaseline:
@@ -170,8 +215,9 @@ class OptiBaseline:
             st = sol.stats()
         except RuntimeError as exc:  # error_on_fail=False still raises on some ipopt exits
             return SolveOutput(np.asarray(w0), False, f"opti: {exc}")
-        return SolveOutput(w, bool(st.get("success", False)), str(st.get("return_status", "")),
-                           int(st.get("iter_count", 0)))
+        return SolveOutput(
+            w, bool(st.get("success", False)), str(st.get("return_status", "")), int(st.get("iter_count", 0))
+        )
 
 
 def make_solver(cfg: NmpcConfig, ocp: OcpExpressions | None = None):

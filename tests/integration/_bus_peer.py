@@ -42,8 +42,17 @@ def main(argv: list[str] | None = None) -> int:
         while True:
             for _, cmd, _ in cmds.drain():
                 bus.put_raw(state_key, GARBAGE)
-                pub.put(DroneState(header=seq.next(time.monotonic()), uav=args.uav, k=cmd.k, t=cmd.t,
-                                   pos=cmd.force, vel=(0.0, 0.0, 0.0), acc=(0.0, 0.0, 0.0)))
+                pub.put(
+                    DroneState(
+                        header=seq.next(time.monotonic()),
+                        uav=args.uav,
+                        k=cmd.k,
+                        t=cmd.t,
+                        pos=cmd.force,
+                        vel=(0.0, 0.0, 0.0),
+                        acc=(0.0, 0.0, 0.0),
+                    )
+                )
                 echoed.append(cmd.k)
             ready, _, _ = select.select([sys.stdin], [], [], 0.001)
             if ready:
@@ -51,9 +60,17 @@ def main(argv: list[str] | None = None) -> int:
                 if not line or line.strip() == "quit":
                     break
         token.undeclare()
-        print(json.dumps({"received": cmds.received, "decode_errors": cmds.decode_errors,
-                          "last_error": cmds.last_error.reason if cmds.last_error else None,
-                          "echoed": echoed}), flush=True)
+        print(
+            json.dumps(
+                {
+                    "received": cmds.received,
+                    "decode_errors": cmds.decode_errors,
+                    "last_error": cmds.last_error.reason if cmds.last_error else None,
+                    "echoed": echoed,
+                }
+            ),
+            flush=True,
+        )
     return 0
 
 

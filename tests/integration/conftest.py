@@ -14,8 +14,12 @@ from swarmrt.config import load_config
 from swarmrt.launch import Launcher
 
 BASE = [
-    "duration_s=6.0", "scenario.name=triangle-circle", "scenario.params.d_ref=1.5", "scenario.params.speed=2.0",
-    "scenario.params.radius=6.0", "supervisor.print_every_s=0.5",
+    "duration_s=6.0",
+    "scenario.name=triangle-circle",
+    "scenario.params.d_ref=1.5",
+    "scenario.params.speed=2.0",
+    "scenario.params.radius=6.0",
+    "supervisor.print_every_s=0.5",
 ]
 
 

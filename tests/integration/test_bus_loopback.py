@@ -32,9 +32,22 @@ class Peer:
 
     def __init__(self, port: int, connect: int, uav: int) -> None:
         self.proc = subprocess.Popen(
-            [sys.executable, str(PEER), "--port", str(port), "--connect", str(connect),
-             "--swarm", SWARM, "--uav", str(uav)],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, bufsize=0)
+            [
+                sys.executable,
+                str(PEER),
+                "--port",
+                str(port),
+                "--connect",
+                str(connect),
+                "--swarm",
+                SWARM,
+                "--uav",
+                str(uav),
+            ],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            bufsize=0,
+        )
         self._buf = b""
 
     def readline(self, timeout: float) -> str:
@@ -114,8 +127,17 @@ def test_messages_flow_both_ways_and_garbage_is_dropped(free_port, spawn_peer) -
         while len(got) < 20 and time.monotonic() < deadline:
             if k % 4 == 0:
                 bus.put_raw(keys.cmd(SWARM, uav), b"\x92garbage")
-            pub.put(Command(header=seq.next(time.monotonic()), uav=uav, k=k, t=0.02 * k,
-                            force=(0.0, 0.0, float(k)), status="ok", solve_ms=0.1))
+            pub.put(
+                Command(
+                    header=seq.next(time.monotonic()),
+                    uav=uav,
+                    k=k,
+                    t=0.02 * k,
+                    force=(0.0, 0.0, float(k)),
+                    status="ok",
+                    solve_ms=0.1,
+                )
+            )
             sent.append(k)
             k += 1
             time.sleep(0.01)
@@ -158,9 +180,11 @@ def test_liveliness_reports_killed_peer(free_port, spawn_peer) -> None:
 def test_config_file_is_the_base_and_explicit_fields_override(tmp_path, free_port) -> None:
     p_file, p_other = free_port(), free_port()
     conf = tmp_path / "peer.json5"
-    conf.write_text('{ mode: "peer", // deployment-style file\n'
-                    f'  listen: {{ endpoints: ["tcp/127.0.0.1:{p_file}"] }},\n'
-                    '  scouting: { multicast: { enabled: false } } }\n')
+    conf.write_text(
+        '{ mode: "peer", // deployment-style file\n'
+        f'  listen: {{ endpoints: ["tcp/127.0.0.1:{p_file}"] }},\n'
+        "  scouting: { multicast: { enabled: false } } }\n"
+    )
     base = BusConfig(config_file=str(conf))
     assert json.loads(base.to_zenoh().get_json("listen/endpoints")) == [f"tcp/127.0.0.1:{p_file}"]
     over = BusConfig(config_file=str(conf), connect=[f"tcp/127.0.0.1:{p_other}"], lease_ms=1500)

@@ -45,12 +45,18 @@ def test_crashed_child_fails_the_run_with_its_name_and_log_tail(launch, capsys):
 
 def test_sigterm_to_swarmrt_run_leaves_no_orphans(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([sys.executable, "-m", "swarmrt.cli", "demo", "--out", str(out), "--set",
-                             "duration_s=60"], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "swarmrt.cli", "demo", "--out", str(out), "--set", "duration_s=60"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     try:
         wait_for(lambda: _ticks_logged(out), 60, "the run to start")
-        kids = [int(p) for p in subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True)
-                .stdout.split() if int(p) != proc.pid]
+        kids = [
+            int(p)
+            for p in subprocess.run(["pgrep", "-f", str(out)], capture_output=True, text=True).stdout.split()
+            if int(p) != proc.pid
+        ]
         assert len(kids) >= 5
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=30) == 130

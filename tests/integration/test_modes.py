@@ -19,7 +19,7 @@ pytestmark = pytest.mark.integration
 
 
 def test_estop_latches_every_agent_into_hover(launch):
-    launcher, cfg, out = launch("duration_s=30")
+    launcher, cfg, out = launch("duration_s=60")  # long enough that the e-stop lands well before the end
     wait_for(lambda: _ticks_logged(out), 60, "the run to start")
     with Bus(loopback_config(free_ports(1)[0], [launcher.ports["supervisor"]])) as bus:
         pub = bus.publisher(keys.estop(cfg.swarm), block=True)

@@ -140,14 +140,28 @@ def test_lab_topology_through_router(free_port: Callable[[], int], tmp_path: Pat
     """The README's bring-up on one host: router, then sim/supervisor/agents as clients of it."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     drone = tmp_path / "drone.json5"
-    drone.write_text((DEPLOY / "zenoh" / "drone.json5").read_text().replace("tcp/192.168.1.10:7447", endpoint))
+    drone.write_text(
+        (DEPLOY / "zenoh" / "drone.json5").read_text().replace("tcp/192.168.1.10:7447", endpoint)
+    )
     ground = tmp_path / "ground-client.json5"
-    ground.write_text((DEPLOY / "zenoh" / "ground-client.json5").read_text()
-                      .replace("tcp/127.0.0.1:7447", endpoint))
-    common = ["--config", str(DEPLOY / "configs" / "lab_wifi.yaml"), "--set", "duration_s=2",
-              "--set", "sim.startup_timeout_s=60"]
-    router = subprocess.Popen([sys.executable, "-m", "swarmrt.router", "--listen", endpoint, "--swarm", "lab"],
-                              cwd=ROOT, stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, bufsize=0)
+    ground.write_text(
+        (DEPLOY / "zenoh" / "ground-client.json5").read_text().replace("tcp/127.0.0.1:7447", endpoint)
+    )
+    common = [
+        "--config",
+        str(DEPLOY / "configs" / "lab_wifi.yaml"),
+        "--set",
+        "duration_s=2",
+        "--set",
+        "sim.startup_timeout_s=60",
+    ]
+    router = subprocess.Popen(
+        [sys.executable, "-m", "swarmrt.router", "--listen", endpoint, "--swarm", "lab"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        bufsize=0,
+    )
     procs: list[subprocess.Popen] = []
     try:
         assert "router up" in _readline(router, timeout=30)
@@ -156,10 +170,19 @@ def test_lab_topology_through_router(free_port: Callable[[], int], tmp_path: Pat
         runs += [["sim", "--zenoh-config", str(ground)]]
         for i, (module, *extra) in enumerate(runs):
             with open(tmp_path / f"p{i}.log", "wb") as log:
-                procs.append(subprocess.Popen([sys.executable, "-m", module, *common, *extra], cwd=ROOT,
-                                              stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL))
+                procs.append(
+                    subprocess.Popen(
+                        [sys.executable, "-m", module, *common, *extra],
+                        cwd=ROOT,
+                        stdout=log,
+                        stderr=subprocess.STDOUT,
+                        stdin=subprocess.DEVNULL,
+                    )
+                )
         rcs = [p.wait(timeout=120) for p in procs]
-        logs = "\n".join((tmp_path / f"p{i}.log").read_text(errors="replace")[-500:] for i in range(len(runs)))
+        logs = "\n".join(
+            (tmp_path / f"p{i}.log").read_text(errors="replace")[-500:] for i in range(len(runs))
+        )
         assert rcs == [0] * len(runs), logs
         assert (tmp_path / "run" / "metrics.json").is_file()
         router.send_signal(signal.SIGTERM)

@@ -32,8 +32,13 @@ def test_builders() -> None:
 
 
 def test_patterns_match_their_builders_only() -> None:
-    pairs = [(keys.all_states, keys.state), (keys.all_cmds, keys.cmd), (keys.all_plans, keys.plan),
-             (keys.all_statuses, keys.status), (keys.all_reports, keys.report)]
+    pairs = [
+        (keys.all_states, keys.state),
+        (keys.all_cmds, keys.cmd),
+        (keys.all_plans, keys.plan),
+        (keys.all_statuses, keys.status),
+        (keys.all_reports, keys.report),
+    ]
     for pattern_fn, key_fn in pairs:
         pat = pattern_fn("lab")
         assert "*" in pat
@@ -52,9 +57,16 @@ def test_parse() -> None:
     for fn in (keys.state, keys.cmd, keys.plan, keys.status, keys.report):
         assert keys.parse_uav(fn("s", 17)) == 17
     assert keys.parse_alive(keys.alive("s", "agent", 4)) == ("agent", "4")
-    for bad in ["swarmrt/v1/s/clock", "swarmrt/v1/s/uav/x/plan", "swarmrt/v1/s/uav/01/plan",
-                "swarmrt/v2/s/uav/1/plan", "swarmrt/v1/s/uav/1", "other/v1/s/uav/1/plan",
-                "swarmrt/v1/s/uav/-1/plan", "swarmrt/v1/s/uav/1/plan/extra"]:
+    for bad in [
+        "swarmrt/v1/s/clock",
+        "swarmrt/v1/s/uav/x/plan",
+        "swarmrt/v1/s/uav/01/plan",
+        "swarmrt/v2/s/uav/1/plan",
+        "swarmrt/v1/s/uav/1",
+        "other/v1/s/uav/1/plan",
+        "swarmrt/v1/s/uav/-1/plan",
+        "swarmrt/v1/s/uav/1/plan/extra",
+    ]:
         with pytest.raises(ValueError):
             keys.parse_uav(bad)
     with pytest.raises(ValueError):

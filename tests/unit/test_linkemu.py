@@ -13,8 +13,9 @@ from swarmrt.linkemu import GilbertElliott, LinkConfig, LinkEmulator, LinkSpec, 
 DT = 0.02  # 50 Hz offer period [s]
 
 
-def _run(spec: LinkSpec, n: int, seed: int = 1, src: str = "uav0", dst: str = "uav1",
-         kind: str = "PlanBroadcast") -> tuple[LinkEmulator[int], list[int]]:
+def _run(
+    spec: LinkSpec, n: int, seed: int = 1, src: str = "uav0", dst: str = "uav1", kind: str = "PlanBroadcast"
+) -> tuple[LinkEmulator[int], list[int]]:
     """Offer ``n`` items at 50 Hz, releasing each tick, then flush; returns (emulator, delivered items)."""
     link: LinkEmulator[int] = LinkEmulator(spec, seed, src, dst, kind)
     out: list[int] = []
@@ -113,9 +114,15 @@ def test_injected_drops_counted_separately() -> None:
     assert summary["sent"] == 50 and summary["loss_frac"] == 0.0
 
 
-@pytest.mark.parametrize("kwargs,field", [({"loss": 1.5}, "loss"), ({"delay_ms": -1}, "delay_ms"),
-                                          ({"jitter_ms": -0.1}, "jitter_ms"),
-                                          ({"jitter_dist": "cauchy"}, "jitter_dist")])
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [
+        ({"loss": 1.5}, "loss"),
+        ({"delay_ms": -1}, "delay_ms"),
+        ({"jitter_ms": -0.1}, "jitter_ms"),
+        ({"jitter_dist": "cauchy"}, "jitter_dist"),
+    ],
+)
 def test_spec_validation_names_the_field(kwargs: dict, field: str) -> None:
     with pytest.raises(ValidationError, match=field):
         LinkSpec(**kwargs)
@@ -132,11 +139,14 @@ def test_ge_validation() -> None:
 
 def test_link_table_lookup_order() -> None:
     fast, slow, plan, to3, kind = (LinkSpec(delay_ms=d) for d in (1, 2, 3, 4, 5))
-    table = LinkTable({
-        "default": {"delay_ms": 0},
-        "links": {"uav0->uav1": fast, "uav0->uav1:PlanBroadcast": plan, "uav2->*": slow, "*->uav3": to3},
-        "kinds": {"SimClock": kind},
-    }, seed=3)
+    table = LinkTable(
+        {
+            "default": {"delay_ms": 0},
+            "links": {"uav0->uav1": fast, "uav0->uav1:PlanBroadcast": plan, "uav2->*": slow, "*->uav3": to3},
+            "kinds": {"SimClock": kind},
+        },
+        seed=3,
+    )
     assert table.get("uav0", "uav1", "DroneState").spec == fast
     assert table.get("uav0", "uav1", "PlanBroadcast").spec == plan
     assert table.get("uav2", "uav3", "X").spec == slow

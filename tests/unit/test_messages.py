@@ -44,20 +44,58 @@ SAMPLES: list[Message] = [
     DroneState(header=H, uav=1, k=10, t=0.2, pos=(1.0, 2.0, 3.0), vel=(0.5, 0, 0), acc=[0, 0, -0.1]),
     Command(header=H, uav=1, k=10, t=0.2, force=(0.1, -0.2, 9.81), status="ok", solve_ms=0.35),
     _plan(),
-    AgentStatus(header=H, uav=1, k=10, t=0.2, mode="fly", tick_ms=1.2, deadline_misses=0,
-                solver_failures=1, decode_errors=2, neighbours_stale=0),
+    AgentStatus(
+        header=H,
+        uav=1,
+        k=10,
+        t=0.2,
+        mode="fly",
+        tick_ms=1.2,
+        deadline_misses=0,
+        solver_failures=1,
+        decode_errors=2,
+        neighbours_stale=0,
+    ),
     FormationMetrics(header=H, t=0.2, formation_err_m=0.05, tracking_err_m=0.1, min_separation_m=0.9),
     ModeRequest(header=H, target=None, mode="land"),
     ModeRequest(header=H, target=2, mode="hold"),
     EStop(header=H, reason="operator"),
     SimClock(header=H, k=10, t=0.2),
     RunControl(header=H, event="done", k=500, t=10.0, pid=1234),
-    AgentReport(header=H, uav=1, pid=99, ticks=500, tick_ms_median=1.0, tick_ms_p99=2.5, tick_ms_max=4.0,
-                solve_ms_median=None, solve_ms_p99=None, deadline_misses=0, solver_failures=0, bad_inputs=0,
-                rejected_plans=1, stale_neighbour_ticks=3, decode_errors=0, torch_loaded=False,
-                peak_rss_mb=61.5,
-                links=[LinkReport(src=0, dst=1, sent=500, received=498, delivered=400, dropped_injected=98,
-                                  lost_real=2, latency_ms_median=100.0, latency_ms_p99=None)]),
+    AgentReport(
+        header=H,
+        uav=1,
+        pid=99,
+        ticks=500,
+        tick_ms_median=1.0,
+        tick_ms_p99=2.5,
+        tick_ms_max=4.0,
+        tick_cpu_ms_median=0.9,
+        tick_cpu_ms_p99=2.0,
+        solve_ms_median=None,
+        solve_ms_p99=None,
+        deadline_misses=0,
+        solver_failures=0,
+        bad_inputs=0,
+        rejected_plans=1,
+        stale_neighbour_ticks=3,
+        decode_errors=0,
+        torch_loaded=False,
+        peak_rss_mb=61.5,
+        links=[
+            LinkReport(
+                src=0,
+                dst=1,
+                sent=500,
+                received=498,
+                delivered=400,
+                dropped_injected=98,
+                lost_real=2,
+                latency_ms_median=100.0,
+                latency_ms_p99=None,
+            )
+        ],
+    ),
 ]
 
 
@@ -76,7 +114,9 @@ def test_round_trip(msg: Message) -> None:
 
 @pytest.mark.parametrize("msg", SAMPLES, ids=lambda m: type(m).__name__)
 def test_fast_pack_matches_model_dump(msg: Message) -> None:
-    assert msgpack.unpackb(pack(msg)) == msgpack.unpackb(msgpack.packb({"kind": msg.KIND, **msg.model_dump()}))
+    assert msgpack.unpackb(pack(msg)) == msgpack.unpackb(
+        msgpack.packb({"kind": msg.KIND, **msg.model_dump()})
+    )
 
 
 def test_plan_arrays() -> None:
@@ -137,8 +177,10 @@ def test_wrong_kind() -> None:
     assert _reason(msgpack.packb(raw), DroneState) == "kind"
 
 
-@pytest.mark.parametrize("field,value", [("k", "10"), ("k", 1.5), ("uav", True), ("pos", [1, 2]),
-                                         ("pos", ["a", 0, 0]), ("t", None)])
+@pytest.mark.parametrize(
+    "field,value",
+    [("k", "10"), ("k", 1.5), ("uav", True), ("pos", [1, 2]), ("pos", ["a", 0, 0]), ("t", None)],
+)
 def test_wrong_type(field: str, value: object) -> None:
     raw = _raw(SAMPLES[0]) | {field: value}
     assert _reason(msgpack.packb(raw), DroneState) == "schema"
@@ -188,8 +230,17 @@ def test_truncated() -> None:
     assert _reason(b"", DroneState) == "malformed"
 
 
-@pytest.mark.parametrize("junk", [b"\xc1\xc1\xc1", b"garbage bytes", b"\x01", msgpack.packb([1, 2, 3]),
-                                  pack(SAMPLES[0]) + b"\x00", bytes(range(256))])
+@pytest.mark.parametrize(
+    "junk",
+    [
+        b"\xc1\xc1\xc1",
+        b"garbage bytes",
+        b"\x01",
+        msgpack.packb([1, 2, 3]),
+        pack(SAMPLES[0]) + b"\x00",
+        bytes(range(256)),
+    ],
+)
 def test_garbage(junk: bytes) -> None:
     assert _reason(junk, DroneState) == "malformed"
 

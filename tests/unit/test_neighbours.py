@@ -16,7 +16,7 @@ def test_delayed_plan_is_shifted_by_exactly_its_age():
     for age_ticks in range(0, 5):
         t = 5.0 + 0.05 * age_ticks
         a = align_neighbour(NeighbourInput(1, plan, d_ref=1.5), t, **KW)
-        np.testing.assert_allclose(a.pos, plan.pos[age_ticks:age_ticks + 9], atol=1e-12)
+        np.testing.assert_allclose(a.pos, plan.pos[age_ticks : age_ticks + 9], atol=1e-12)
         assert not a.stale and a.formation and a.d_sep == 0.55
 
 

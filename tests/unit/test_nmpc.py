@@ -29,8 +29,10 @@ def test_gn_rti_iterated_matches_converged_ipopt_on_the_same_problem():
     conv = NmpcController(NmpcConfig(**cfg, solver="ipopt"))
     x0 = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
     ref = hover_ref(12, x=1.2)
-    nb = [NeighbourInput(1, Trajectory4D.from_grid(0.0, 0.05, np.tile([0.6, 0.3, 1.0], (13, 1))), d_ref=None),
-          NeighbourInput(2, Trajectory4D.from_grid(0.0, 0.05, np.tile([-1.5, 0.0, 1.0], (13, 1))), d_ref=1.5)]
+    nb = [
+        NeighbourInput(1, Trajectory4D.from_grid(0.0, 0.05, np.tile([0.6, 0.3, 1.0], (13, 1))), d_ref=None),
+        NeighbourInput(2, Trajectory4D.from_grid(0.0, 0.05, np.tile([-1.5, 0.0, 1.0], (13, 1))), d_ref=1.5),
+    ]
     b = conv.step(0.0, x0, ref, nb)
     first = fast.step(0.0, x0, ref, nb)
     for _ in range(15):
@@ -46,7 +48,9 @@ def test_fast_solver_tracks_as_well_as_converged_in_closed_loop():
     ref = FormationReference(Hover((0.0, 0.0, 2.0)), polygon_offsets(3, 1.5))
     out = {}
     for solver in ("rti", "ipopt"):
-        plant = World(PointMassParams(), "moderate", 3, 0.05, 10, 3, ref.x0() + np.array([0.3, -0.2, 0.1, 0, 0, 0]))
+        plant = World(
+            PointMassParams(), "moderate", 3, 0.05, 10, 3, ref.x0() + np.array([0.3, -0.2, 0.1, 0, 0, 0])
+        )
         res = run_loop(NmpcConfig(solver=solver, horizon=10), ref.ref, plant, 80, ref.d_ref())
         assert res.failures == 0
         out[solver] = np.sqrt(np.mean(np.sum((res.pos - res.ref) ** 2, axis=-1)))
@@ -84,14 +88,17 @@ def test_swap_keeps_minimum_separation():
     assert np.linalg.norm(res.ref[:, 0] - res.ref[:, 1], axis=-1).min() < 0.05
 
 
-@pytest.mark.parametrize("bad, match", [
-    (dict(x0=np.array([0, 0, np.nan, 0, 0, 0.0])), "x0 contains NaN"),
-    (dict(x0=np.zeros(5)), "x0 must have shape"),
-    (dict(x_ref=np.full((17, 6), np.inf)), "x_ref contains NaN/inf"),
-    (dict(x_ref=np.zeros((16, 6))), "x_ref must have shape"),
-    (dict(delta=np.zeros((20, 3))), "delta must have shape"),
-    (dict(delta=np.array([[np.nan, 0, 0]])), "delta contains NaN"),
-])
+@pytest.mark.parametrize(
+    "bad, match",
+    [
+        (dict(x0=np.array([0, 0, np.nan, 0, 0, 0.0])), "x0 contains NaN"),
+        (dict(x0=np.zeros(5)), "x0 must have shape"),
+        (dict(x_ref=np.full((17, 6), np.inf)), "x_ref contains NaN/inf"),
+        (dict(x_ref=np.zeros((16, 6))), "x_ref must have shape"),
+        (dict(delta=np.zeros((20, 3))), "delta must have shape"),
+        (dict(delta=np.array([[np.nan, 0, 0]])), "delta contains NaN"),
+    ],
+)
 def test_bad_runtime_input_gives_safe_fallback_not_exception(bad, match):
     c = NmpcController()
     args = dict(x0=np.array([0, 0, 1.0, 0, 0, 0]), x_ref=hover_ref(16), delta=None)
@@ -105,19 +112,26 @@ def test_bad_runtime_input_gives_safe_fallback_not_exception(bad, match):
 def test_nan_neighbour_plan_is_rejected_and_counted():
     c = NmpcController()
     bad = Trajectory4D.from_grid(0.0, 0.05, np.full((17, 3), np.nan))
-    r = c.step(0.0, np.array([0, 0, 1.0, 0, 0, 0]), hover_ref(16),
-               [NeighbourInput(1, bad, d_ref=1.5, last_pos=np.array([1.0, 0, 1]))])
+    r = c.step(
+        0.0,
+        np.array([0, 0, 1.0, 0, 0, 0]),
+        hover_ref(16),
+        [NeighbourInput(1, bad, d_ref=1.5, last_pos=np.array([1.0, 0, 1]))],
+    )
     assert r.ok and c.stats.rejected_plans == 1 and r.neighbours[0].stale
 
 
-@pytest.mark.parametrize("kw, key", [
-    (dict(u_min=(1.0, -12.0, 0.0), u_max=(-1.0, 12.0, 25.0)), "u_min[0]"),
-    (dict(u_max=(12.0, 12.0, 5.0)), "hover force"),
-    (dict(horizon=64), "horizon"),
-    (dict(dt=-0.1), "dt"),
-    (dict(solver="qrqp"), "solver"),
-    (dict(horizon_steps=8), "horizon_steps"),
-])
+@pytest.mark.parametrize(
+    "kw, key",
+    [
+        (dict(u_min=(1.0, -12.0, 0.0), u_max=(-1.0, 12.0, 25.0)), "u_min[0]"),
+        (dict(u_max=(12.0, 12.0, 5.0)), "hover force"),
+        (dict(horizon=64), "horizon"),
+        (dict(dt=-0.1), "dt"),
+        (dict(solver="qrqp"), "solver"),
+        (dict(horizon_steps=8), "horizon_steps"),
+    ],
+)
 def test_bad_config_names_the_key(kw, key):
     with pytest.raises(ValidationError, match=key.replace("[", r"\[")):
         NmpcConfig(**kw)

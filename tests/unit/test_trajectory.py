@@ -15,8 +15,12 @@ def test_sampling_is_by_absolute_time_so_a_late_plan_is_shifted_by_its_age():
 
 
 def test_constant_velocity_extrapolation_past_the_end():
-    plan = Trajectory4D.from_grid(0.0, 0.1, np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0.0]]),
-                                  vel=np.array([[10, 0, 0], [10, 0, 0], [10, 1, 0.0]]))
+    plan = Trajectory4D.from_grid(
+        0.0,
+        0.1,
+        np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0.0]]),
+        vel=np.array([[10, 0, 0], [10, 0, 0], [10, 1, 0.0]]),
+    )
     out = plan.sample(np.array([0.2, 0.3, 0.5]))
     np.testing.assert_allclose(out, [[2, 0, 0], [3, 0.1, 0], [5, 0.3, 0]], atol=1e-12)
     no_vel = Trajectory4D.from_grid(0.0, 0.1, np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0.0]]))
