@@ -81,6 +81,11 @@ class PlanInbox:
             out.append(NeighbourInput(j, Trajectory4D(tt, pos, vel), d if d > 0 else None, last, t))
         return out
 
+    @property
+    def dropped_injected(self) -> int:
+        """Plans dropped by the link emulators so far, all neighbours."""
+        return sum(self.links.get(str(j), str(self.me), KIND).stats.dropped_injected for j in self.neighbours)
+
     def link_stats(self) -> dict[str, dict]:
         """Per incoming link ``"j->me"``: sent (by sequence numbers), received, delivered, injected drops,
         real losses and emulated latency samples [s]."""

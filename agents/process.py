@@ -136,6 +136,8 @@ class AgentProcess:
             solver_failures=a.ctrl.stats.failures,
             decode_errors=sum(s.decode_errors for s in subs),
             neighbours_stale=a.stale_now,
+            plans_received=sum(a.inbox.received.values()),
+            plans_dropped_injected=a.inbox.dropped_injected,
         )
 
     def _report(self, subs) -> AgentReport:

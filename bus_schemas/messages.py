@@ -115,7 +115,8 @@ class AgentStatus(Message):
     """Heartbeat of agent ``uav`` at tick ``k`` (time ``t``).
 
     ``tick_ms`` last tick's wall time [ms]; counters are cumulative since the agent started;
-    ``neighbours_stale`` is the number of neighbours whose latest plan is stale right now.
+    ``neighbours_stale`` is the number of neighbours whose latest plan is stale right now;
+    ``plans_received`` / ``plans_dropped_injected``: neighbour plans off the bus / dropped by link emulation.
     """
 
     uav: UavId
@@ -127,6 +128,8 @@ class AgentStatus(Message):
     solver_failures: Count
     decode_errors: Count
     neighbours_stale: Count
+    plans_received: Count = 0
+    plans_dropped_injected: Count = 0
 
 
 class FormationMetrics(Message):

@@ -106,9 +106,33 @@ class Launcher:
             )
         self._spawn("sim", "sim", "sim", [], ports[1], ports[:1] + ports[2:], cfg_path)
 
+    def _echo_status(self) -> None:
+        """Relays the supervisor's live status lines (from its log) to this console."""
+        sup = next((c for c in self.children if c.role == "supervisor"), None)
+        if sup is None or self.quiet:
+            return
+        try:
+            with open(sup.log, "rb") as fh:
+                fh.seek(self._log_pos)
+                chunk = fh.read()
+        except OSError:
+            return
+        end = chunk.rfind(b"\n") + 1
+        self._log_pos += end
+        lines = [
+            ln for ln in chunk[:end].decode(errors="replace").splitlines() if ln.startswith("[supervisor] t=")
+        ]
+        if lines:
+            print(lines[-1], flush=True)
+
     def wait(self) -> int:
         """0 when every child exits 0; otherwise the first failure is reported and the rest stopped."""
+        self._log_pos = 0
+        last_echo = time.monotonic()
         while True:
+            if time.monotonic() - last_echo >= 1.0:
+                self._echo_status()
+                last_echo = time.monotonic()
             running = 0
             for c in self.children:
                 rc = c.proc.poll()

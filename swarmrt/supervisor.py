@@ -71,7 +71,7 @@ class Supervisor:
             now = time.monotonic()
             if now >= next_print and live.ticks:
                 next_print = now + self.cfg.supervisor.print_every_s
-                print(f"[supervisor] {live.status_line()}", flush=True)
+                print(f"[supervisor] {live.status_line()}{self._agents_line()}", flush=True)
                 snap = live.snapshot()
                 if all(np.isfinite([snap["formation_err_now"], snap["tracking_err_now"], snap["min_sep"]])):
                     metrics_pub.put(
@@ -99,6 +99,19 @@ class Supervisor:
         if missing:
             print(f"[supervisor] no final report from UAV(s) {missing}", file=sys.stderr)
         return 0 if not missing and done_at is not None else 4
+
+    def _agents_line(self) -> str:
+        """Link loss, deadline misses, decode errors and stale neighbours from the latest heartbeats."""
+        st = self.statuses.values()
+        if not st:
+            return ""
+        recv = sum(s.plans_received for s in st)
+        drop = sum(s.plans_dropped_injected for s in st)
+        return (
+            f" | plans dropped {drop}/{recv} ({100.0 * drop / max(recv, 1):.0f}%)"
+            f" dl-miss {sum(s.deadline_misses for s in st)} decode-err {sum(s.decode_errors for s in st)}"
+            f" stale {sum(s.neighbours_stale for s in st)} agents {len(st)}/{self.M}"
+        )
 
     def _ref(self, times: np.ndarray) -> np.ndarray:
         """Reference positions (K, M, 3) at ``times``."""
