@@ -21,10 +21,24 @@ where ``F`` (M, 3) [N] is the sum of the enabled force effects below and ``m_tru
 * :class:`ForceNoise` -- i.i.d. force noise per UAV and axis, Gaussian with std ``std`` [N] (default 0.2) or
   Cauchy with scale ``std`` (heavy tails, paper Fig. 5), optionally clipped to ``|F| <= clip``; held constant
   and resampled at each control tick (``resample="tick"``, default) or each substep (``"substep"``).
+* :class:`Downwash` -- rotor-wake / proximity interaction between UAVs (in the spirit of Neural-Swarm),
+  deterministic and state-dependent (it reads every UAV's position). For each pair (i, j), with
+  ``r_xy = ||(p_j - p_i)_xy||`` and ``dz = z_j - z_i``, a UAV j ABOVE i (``dz > 0``) pushes i down::
+
+      F_i,z  = -sum_{j: dz > 0} amplitude * exp(-(r_xy / width)^2) * (1 - exp(-(dz / onset)^2))
+                                  / (1 + (dz / height)^2)
+      F_i,xy = +sum_{j != i} repulsion * exp(-(r / repulsion_width)^2) * (p_i - p_j)_xy / r_xy
+
+  (``r = ||p_j - p_i||``). The onset factor makes the force continuous at dz = 0: two UAVs at the same
+  height do not push each other down, whichever is a few mm higher. The optional horizontal term pushes close
+  neighbours apart (0 when r_xy = 0). Off by default; defaults when enabled: amplitude 2 N, width 0.6 m,
+  height 1 m, onset 0.1 m, repulsion 0 N, repulsion width 0.5 m -- ~20 % of a 1 kg UAV's weight directly
+  under a neighbour.
 
 Contract used by the world, per control period: ``start_tick()`` once, then for each substep of length h any
 number of ``force(t, pos, vel, u)`` calls (stochastic state is held within a substep) followed by
-``advance(h)``. New effects (downwash, ...) implement :class:`Effect` and are added with
+``advance(h)``; ``pos``/``vel`` are ALL UAVs' states (M, 3), so interaction effects see the whole swarm (the
+world's RK4 stages pass the stage state of every UAV). New effects implement :class:`Effect` and are added with
 :meth:`Disturbances.add`. Every random draw comes from a child of the seed, one stream per effect, so switching
 one effect on or off does not change the others' draws.
 """
@@ -84,6 +98,18 @@ class ForceNoiseConfig(_Cfg):
     clip: float | None = Field(None, gt=0.0)  # [N] per-component clip, None = off
 
 
+class DownwashConfig(_Cfg):
+    """Inter-UAV downwash (see :class:`Downwash`); off by default so existing presets are unchanged."""
+
+    enabled: bool = False
+    amplitude: float = Field(2.0, ge=0.0)  # [N] downward force directly under a neighbour at dz -> 0+
+    width: float = Field(0.6, gt=0.0)  # [m] horizontal e-folding radius of the wake (Gaussian)
+    height: float = Field(1.0, gt=0.0)  # [m] vertical decay scale, 1 / (1 + (dz/height)^2)
+    onset: float = Field(0.1, gt=0.0)  # [m] vertical onset scale, 1 - exp(-(dz/onset)^2)
+    repulsion: float = Field(0.0, ge=0.0)  # [N] horizontal proximity repulsion at r -> 0 (0 = off)
+    repulsion_width: float = Field(0.5, gt=0.0)  # [m] e-folding distance of the repulsion
+
+
 class DisturbanceConfig(_Cfg):
     """All truth effects; the defaults are the "moderate" preset. ``DisturbanceConfig.none()`` is all off."""
 
@@ -91,6 +117,7 @@ class DisturbanceConfig(_Cfg):
     drag: DragConfig = DragConfig()
     wind: WindConfig = WindConfig()
     noise: ForceNoiseConfig = ForceNoiseConfig()
+    downwash: DownwashConfig = DownwashConfig()
 
     @model_validator(mode="after")
     def _wind_needs_drag(self) -> DisturbanceConfig:
@@ -103,7 +130,7 @@ class DisturbanceConfig(_Cfg):
     @classmethod
     def none(cls) -> DisturbanceConfig:
         off = {"enabled": False}
-        return cls(mass=off, drag=off, wind=off, noise=off)
+        return cls(mass=off, drag=off, wind=off, noise=off, downwash=off)
 
     @classmethod
     def preset(cls, name: str) -> DisturbanceConfig:
@@ -231,6 +258,41 @@ class ForceNoise:
         return self.value
 
 
+class Downwash:
+    """Inter-UAV downwash + optional horizontal repulsion, (M, 3) [N]; equation in the module docstring."""
+
+    state_dependent = True
+    substep_varying = False
+
+    def __init__(self, cfg: DownwashConfig) -> None:
+        self.cfg = cfg
+
+    def start_tick(self) -> None:
+        pass
+
+    def advance(self, h: float) -> None:
+        pass
+
+    def force(self, t: float, pos: np.ndarray, vel: np.ndarray, u: np.ndarray) -> np.ndarray:
+        c = self.cfg
+        pos = np.asarray(pos, dtype=float)
+        d = pos[None, :, :] - pos[:, None, :]  # d[i, j] = p_j - p_i, (M, M, 3)
+        r_xy2 = d[..., 0] ** 2 + d[..., 1] ** 2
+        dz = d[..., 2]
+        out = np.zeros_like(pos)
+        above = dz > 0.0  # j above i (the diagonal has dz == 0 and is excluded)
+        g = (1.0 - np.exp(-((dz / c.onset) ** 2))) / (1.0 + (dz / c.height) ** 2)
+        wake = c.amplitude * np.exp(-r_xy2 / c.width**2) * g
+        out[:, 2] = -np.sum(np.where(above, wake, 0.0), axis=1)
+        if c.repulsion > 0.0:
+            r_xy = np.sqrt(r_xy2)
+            mag = c.repulsion * np.exp(-(r_xy2 + dz**2) / c.repulsion_width**2)
+            ok = r_xy > 1e-9
+            scale = np.where(ok, mag / np.where(ok, r_xy, 1.0), 0.0)
+            out[:, :2] = -np.sum(scale[..., None] * d[..., :2], axis=1)
+        return out
+
+
 class Disturbances:
     """The enabled effects for M UAVs; ``force(t, pos (M,3), vel (M,3), u (M,3)) -> (M,3)`` [N].
 
@@ -262,6 +324,8 @@ class Disturbances:
             self.effects.append(AirDrag(cfg.drag, self.wind))
         if cfg.noise.enabled:
             self.effects.append(ForceNoise(cfg.noise, n_uav, r_noise))
+        if cfg.downwash.enabled:
+            self.effects.append(Downwash(cfg.downwash))  # deterministic: no random stream
 
     def add(self, effect: Effect) -> None:
         """Register an extra effect (extension point for downwash etc.)."""

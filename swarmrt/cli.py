@@ -51,6 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", required=True)
     _add_bench(sub)
+    importlib.import_module("swarmrt.dataset.commands").add_parser(sub)
     for name, mod in (("run", "swarmrt.launch"), ("demo", "swarmrt.launch")):
         try:
             m = importlib.import_module(mod)

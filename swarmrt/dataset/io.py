@@ -7,7 +7,10 @@ without it, or whose hashes do not match it, is incomplete and is refused)::
     <scenario>.frames.csv      10 Hz frames: t, per UAV i: uav{i}_x/y/z, uav{i}_vx/vy/vz, uav{i}_ax/ay/az,
                                then intention (0 steady, 1 accelerating, 2 decelerating), sector (1..8), split
     <scenario>.control.csv     control-rate log (20 Hz), one row per UAV per tick: t, k, uav,
-                               px..pz, vx..vz, ax..az (Omega = p, p', p''), ux..uz (u), dx..dz (true Delta)
+                               px..pz, vx..vz, ax..az (Omega = p, p', p''; as published, so with sensor
+                               noise where the scenario has it), ux..uz (u), dx..dz (the true Delta);
+                               a = (v_{k+1} - v_k) / dt, so m_bar a = u - Delta + m_bar g row by row
+                               when the scenario has no sensor noise
 
 Units: s, m, m/s, m/s^2, N; world frame ENU (z up). ``split`` is ``train``/``val``/``test`` in contiguous time
 blocks per scenario; prediction windows must not cross a change of split (see :func:`split_blocks`).
