@@ -95,7 +95,15 @@ class ForceNoiseConfig(_Cfg):
     std: NonNegVec3 = (0.2, 0.2, 0.2)  # [N] Gaussian std, or Cauchy scale
     distribution: Literal["gaussian", "cauchy"] = "gaussian"
     resample: Literal["tick", "substep"] = "tick"
-    clip: float | None = Field(None, gt=0.0)  # [N] per-component clip, None = off
+    clip: float | None = Field(None, gt=0.0)  # [N] per-component clip, None = off (Gaussian only)
+
+    @model_validator(mode="after")
+    def _cauchy_needs_bound(self) -> ForceNoiseConfig:
+        if self.enabled and self.distribution == "cauchy" and self.clip is None:
+            raise ValueError(
+                "clip: Cauchy noise has no variance; give a physical bound in N (e.g. clip: 5.0)"
+            )
+        return self
 
 
 class DownwashConfig(_Cfg):

@@ -114,3 +114,11 @@ def test_seeded_streams_independent_of_other_effects() -> None:
     np.testing.assert_array_equal(a.wind_velocity, b.wind_velocity)
     c = Disturbances(on, 3, 1.0, 12)
     assert not np.array_equal(Disturbances(on, 3, 1.0, 11).wind_velocity, c.wind_velocity)
+
+
+def test_cauchy_noise_requires_a_physical_bound():
+    import pytest
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError, match="clip"):
+        DisturbanceConfig.model_validate({"noise": {"distribution": "cauchy"}})
