@@ -16,16 +16,15 @@ Horizon sweep (``--horizon-sweep``): 3 UAVs hover in a triangle under the same d
 from __future__ import annotations
 
 import argparse
-import platform
 import sys
 from pathlib import Path
 
-import casadi
 import numpy as np
 from tqdm import tqdm
 
 from sim.scenarios import Circle, FormationReference, Hover, polygon_offsets
 from sim.world import World
+from swarmrt.bench import machine_info
 from swarmrt.dynamics import PointMassParams
 from swarmrt.fileio import atomic_write_json
 from swarmrt.metrics import constrained_pairs, formation_rmse, min_separation, summarize, tracking_rmse
@@ -74,16 +73,6 @@ def _loop(cfg: NmpcConfig, ref: FormationReference, steps: int, seed: int, skip_
     }
 
 
-def _machine() -> dict:
-    return {
-        "python": sys.version.split()[0],
-        "casadi": casadi.__version__,
-        "platform": platform.platform(),
-        "cpus": __import__("os").cpu_count(),
-        "threads": "casadi solvers single-threaded",
-    }
-
-
 def run_main(args: argparse.Namespace) -> dict:
     solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
     rows = []
@@ -103,7 +92,7 @@ def run_main(args: argparse.Namespace) -> dict:
     return {
         "benchmark": "nmpc",
         "protocol": __doc__.split("Horizon sweep")[0].strip(),
-        "machine": _machine(),
+        "machine": machine_info("casadi solvers single-threaded"),
         "configs": rows,
     }
 
@@ -119,7 +108,7 @@ def run_sweep(args: argparse.Namespace) -> dict:
     return {
         "benchmark": "nmpc-horizon-sweep",
         "protocol": __doc__.split("Horizon sweep")[1].strip(),
-        "machine": _machine(),
+        "machine": machine_info("casadi solvers single-threaded"),
         "configs": rows,
     }
 

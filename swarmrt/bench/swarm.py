@@ -26,14 +26,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from swarmrt.bench import machine_info
 
 SCENARIO = "grid-hover"
 LOCKSTEP_TIMEOUT_S = 5.0
@@ -277,56 +277,6 @@ def _loadavg() -> float | None:
         return None
 
 
-def _machine() -> dict:
-    def ver(dist: str) -> str | None:
-        try:
-            return metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            return None
-
-    try:
-        affinity = len(os.sched_getaffinity(0))
-    except AttributeError:
-        affinity = None
-    return {
-        "python": sys.version.split()[0],
-        "platform": platform.platform(),
-        "cpus": os.cpu_count(),
-        "cpus_usable": affinity,
-        "git": _git(),
-        "casadi": ver("casadi"),
-        "zenoh": ver("eclipse-zenoh"),
-        "threads": "casadi solvers single-threaded; one process per agent",
-    }
-
-
-def _git() -> str | None:
-    """``HEAD`` commit of the source tree (``+dirty`` with uncommitted changes), None outside git."""
-    import subprocess
-
-    root = Path(__file__).resolve().parents[2]
-    try:
-        head = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=5,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return head + ("+dirty" if dirty else "")
-
-
 def _print(rows: list[dict], cmp: dict | None) -> None:
     hdr = (
         f"{'M':>4} {'K':>2} {'procs':>5} | {'tick med':>8} {'p99':>7} | {'solve med':>9} {'p99':>6} | "
@@ -379,7 +329,7 @@ def run(args: argparse.Namespace) -> int:
         "compare": cmp,
         "compare_text": compare_line(cmp),
         "protocol": __doc__.strip(),
-        "machine": _machine(),
+        "machine": machine_info("casadi solvers single-threaded; one process per agent"),
         "runs": str(root),
     }
     _print(rows, cmp)
