@@ -1,7 +1,9 @@
 """``Simulator``: the sim's compute, without I/O. :mod:`sim.server` puts it on the bus; the in-process
 runner calls it directly. Tick k: ``states()`` gives every UAV's :class:`DroneState` at ``t_k``;
 ``step(commands)`` applies the forces (ZOH) and integrates the true dynamics to ``t_{k+1}``. A UAV whose
-command is missing keeps its last one (all start at hover)."""
+command is missing keeps its last one (all start at hover); once commands have been missing for
+``sim.failsafe_after_s`` it hovers (gravity compensation only), like a flight controller's offboard-loss
+failsafe, until commands come back."""
 
 from __future__ import annotations
 
@@ -28,8 +30,12 @@ class Simulator:
             self.scenario.x0(),
         )
         self.n_uav = self.scenario.n_uav
-        self.u = np.tile(params.hover_force(), (self.n_uav, 1))
+        self.hover = params.hover_force()
+        self.u = np.tile(self.hover, (self.n_uav, 1))
         self.held = 0  # commands that were missing and held
+        self.failsafe_ticks = 0  # UAV-ticks flown on the hover failsafe
+        self._missing = np.zeros(self.n_uav, dtype=int)
+        self._failsafe_after = int(np.ceil(cfg.sim.failsafe_after_s / cfg.nmpc.dt))
 
     @property
     def k(self) -> int:
@@ -59,7 +65,13 @@ class Simulator:
         for i in range(self.n_uav):
             c = commands.get(i)
             if c is None:
-                self.held += 1
+                self._missing[i] += 1
+                if self._missing[i] > self._failsafe_after:
+                    self.u[i] = self.hover
+                    self.failsafe_ticks += 1
+                else:
+                    self.held += 1
             else:
+                self._missing[i] = 0
                 self.u[i] = c.force
         self.world.step(self.u)

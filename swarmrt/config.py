@@ -57,6 +57,9 @@ class SimConfig(_Strict):
     disturbances: DisturbanceConfig = DisturbanceConfig()
     lockstep_timeout_s: float = Field(1.0, gt=0, description="wall time to wait for a command before holding")
     startup_timeout_s: float = Field(30.0, gt=0, description="wall time to wait for every process")
+    failsafe_after_s: float = Field(
+        0.5, gt=0, description="sim time without commands after which a UAV's flight controller hovers"
+    )
 
 
 class AgentConfig(_Strict):

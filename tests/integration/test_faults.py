@@ -68,7 +68,7 @@ def test_sigterm_to_swarmrt_run_leaves_no_orphans(tmp_path):
 
 
 def test_dead_neighbour_others_keep_flying_safely(launch):
-    launcher, cfg, out = launch("duration_s=8")
+    launcher, cfg, out = launch("duration_s=20")  # the kill must land well before the end
     wait_for(lambda: _ticks_logged(out), 60, "the run to start")
     time.sleep(1.0)
     dead = next(c for c in launcher.children if c.name == "agent2")

@@ -1,0 +1,205 @@
+"""Train a learned neighbour predictor on scene windows (paper §III-A training recipe).
+
+``train(windows_train, windows_val, cfg) -> (model, history)``. Windows: any object with ``past`` (N, A, 8, 3),
+``future`` (N, A, 12, 3) [m], ``mask`` (N, A) bool and ``rate_hz`` (``swarmrt.predictor.windows.Windows``).
+
+Loss (normalised units, see ``model``), over present agents and finite future frames only:
+``ADE-L2 = mean_{agents, frames} ||T̂ - T||_2`` on the 12 frames plus ``kp_weight * mean ||q̂ - T[3,6,9,12]||_2``
+on the key points (for nets without a key-point head q̂ is T̂ at those steps, i.e. those frames weigh more).
+Optimiser: Adam(lr) with MultiStepLR(``lr_milestones``, ``lr_gamma``) stepped per epoch (paper: 5e-4, halved
+after epoch 5); ``batch`` windows per step. The returned model holds the weights of the epoch with the best
+validation ADE (the last epoch without validation windows).
+
+Augmentation, per window, applied to past and future together in the world frame: ``aug_rotate`` a uniform
+random rotation about z; ``aug_flip`` negate x and/or y, each with p = 0.5; ``aug_time_reverse`` with p = 0.5
+concatenate past + future (20 frames), reverse the time order, and re-split into the first 8 (new past) and the
+last 12 (new future) -- the scene played backwards, valid for kinematics without a preferred time direction.
+
+Deterministic for a given ``cfg.seed`` (torch and numpy seeded, ``torch.set_num_threads(cfg.num_threads)``).
+
+CLI: ``python -m swarmrt.predictor.train --data DIR --out CKPT [--model decoupled|coupled|lstm|tcn]
+[--epochs N] [--scenarios U1 L1 ...]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import hashlib
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from swarmrt.predictor.model import LearnedPredictor, PredictorConfig, save_checkpoint
+from swarmrt.predictor.nets import MODEL_NAMES
+
+
+def _arrays(w):
+    past = np.asarray(w.past, dtype=np.float32)
+    future = np.asarray(w.future, dtype=np.float32)
+    mask = np.asarray(w.mask, dtype=bool)
+    if past.ndim != 4 or future.shape[:2] != past.shape[:2] or mask.shape != past.shape[:2]:
+        raise ValueError(
+            f"windows: inconsistent shapes past {past.shape}, future {future.shape}, mask {mask.shape}"
+        )
+    return past, future, mask
+
+
+def augment(past: np.ndarray, future: np.ndarray, cfg: PredictorConfig, rng: np.random.Generator):
+    """past (B, A, H, 3), future (B, A, F, 3) -> augmented copies (see module docstring)."""
+    past, future = past.copy(), future.copy()
+    B, H = past.shape[0], past.shape[2]
+    if cfg.aug_time_reverse:
+        rev = rng.random(B) < 0.5
+        if rev.any():
+            seq = np.concatenate([past[rev], future[rev]], axis=2)[:, :, ::-1]
+            past[rev], future[rev] = seq[:, :, :H], seq[:, :, H:]
+    if cfg.aug_rotate:
+        th = rng.uniform(0, 2 * np.pi, B)
+        c, s = np.cos(th)[:, None, None], np.sin(th)[:, None, None]
+        for a in (past, future):
+            x, y = a[..., 0].copy(), a[..., 1].copy()
+            a[..., 0], a[..., 1] = c * x - s * y, s * x + c * y
+    if cfg.aug_flip:
+        sign = np.where(rng.random((B, 2)) < 0.5, -1.0, 1.0).astype(past.dtype)
+        for a in (past, future):
+            a[..., :2] *= sign[:, None, None, :]
+    return past, future
+
+
+def masked_loss(
+    model: LearnedPredictor, past: torch.Tensor, future: torch.Tensor, mask: torch.Tensor, kp_weight: float
+):
+    """-> (loss, ADE-L2 term, key-point term), all scalar tensors in normalised units."""
+    traj, kp = model(past, mask)
+    target = (torch.nan_to_num(future) - torch.nan_to_num(past[:, :, -1:, :])) / model.scale
+    valid = (mask[:, :, None] & torch.isfinite(future).all(-1)).float()  # (B, A, F)
+    d = torch.sqrt(((traj - target) ** 2).sum(-1) + 1e-12)
+    ade = (d * valid).sum() / valid.sum().clamp(min=1)
+    idx = model.kp_index
+    vk = valid.index_select(2, idx)
+    dk = torch.sqrt(((kp - target.index_select(2, idx)) ** 2).sum(-1) + 1e-12)
+    kpl = (dk * vk).sum() / vk.sum().clamp(min=1)
+    return ade + kp_weight * kpl, ade, kpl
+
+
+def evaluate(model: LearnedPredictor, past, future, mask, batch: int = 1024) -> dict[str, float]:
+    """ADE/FDE [m] over present agents (finite future frames) -> {"ade", "fde"}."""
+    model.eval()
+    dsum, dn, fsum, fn = 0.0, 0, 0.0, 0
+    with torch.inference_mode():
+        for i in range(0, len(past), batch):
+            p, f = torch.as_tensor(past[i : i + batch]), torch.as_tensor(future[i : i + batch])
+            m = torch.as_tensor(mask[i : i + batch])
+            pred = model.to_world(model(p, m)[0], torch.nan_to_num(p))
+            d = torch.linalg.norm(pred - f, dim=-1)  # (b, A, F)
+            ok = m[:, :, None] & torch.isfinite(d)
+            dsum += float(d[ok].sum())
+            dn += int(ok.sum())
+            fsum += float(d[..., -1][ok[..., -1]].sum())
+            fn += int(ok[..., -1].sum())
+    return {"ade": dsum / max(dn, 1), "fde": fsum / max(fn, 1)}
+
+
+def train(windows_train, windows_val, cfg: PredictorConfig, progress: bool = True):
+    """-> (LearnedPredictor in eval mode, history: list of per-epoch dicts epoch/loss/lr/val_ade/val_fde)."""
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.num_threads)
+    rng = np.random.default_rng(cfg.seed)
+    past, future, mask = _arrays(windows_train)
+    if past.shape[2] != cfg.obs or future.shape[2] != cfg.pred:
+        raise ValueError(
+            f"windows have {past.shape[2]}/{future.shape[2]} frames, config wants {cfg.obs}/{cfg.pred}"
+        )
+    val = _arrays(windows_val) if windows_val is not None and len(windows_val.past) else None
+    model = LearnedPredictor(cfg, rate_hz=getattr(windows_train, "rate_hz", None))
+    model.fit_scale(past, future, mask)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(cfg.lr_milestones), gamma=cfg.lr_gamma)
+    history, best, best_state = [], float("inf"), None
+    bar = tqdm(range(cfg.epochs), disable=not progress, desc=f"train {cfg.model}")
+    for epoch in bar:
+        model.train()
+        order = rng.permutation(len(past))
+        tot, n = 0.0, 0
+        for i in range(0, len(order), cfg.batch):
+            j = order[i : i + cfg.batch]
+            p, f = augment(past[j], future[j], cfg, rng)
+            loss, _, _ = masked_loss(
+                model, torch.as_tensor(p), torch.as_tensor(f), torch.as_tensor(mask[j]), cfg.kp_weight
+            )
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            tot += float(loss.detach()) * len(j)
+            n += len(j)
+        rec = {"epoch": epoch + 1, "loss": tot / max(n, 1), "lr": opt.param_groups[0]["lr"]}
+        sched.step()
+        if val is not None:
+            m = evaluate(model, *val)
+            rec.update(val_ade=m["ade"], val_fde=m["fde"])
+            if m["ade"] < best:
+                best, best_state = m["ade"], copy.deepcopy(model.state_dict())
+            bar.set_postfix(loss=f"{rec['loss']:.4f}", ade=f"{m['ade']:.3f}", fde=f"{m['fde']:.3f}")
+            if progress:
+                tqdm.write(
+                    f"epoch {epoch + 1}: loss {rec['loss']:.4f} val ADE {m['ade']:.3f} FDE {m['fde']:.3f} m"
+                )
+        history.append(rec)
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    model.eval()
+    return model, history
+
+
+def data_hash(*ws) -> str:
+    """sha256 (16 hex) over the past/future/mask bytes of the given windows."""
+    h = hashlib.sha256()
+    for w in ws:
+        for a in _arrays(w):
+            h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m swarmrt.predictor.train", description=__doc__.splitlines()[0]
+    )
+    ap.add_argument("--data", required=True, type=Path, help="dataset directory")
+    ap.add_argument("--out", required=True, type=Path, help="checkpoint path to write")
+    ap.add_argument("--model", default="decoupled", choices=MODEL_NAMES)
+    ap.add_argument("--epochs", type=int, default=100)
+    ap.add_argument("--scenarios", nargs="*", default=None, help="scenario names (default: all)")
+    ap.add_argument("--width", type=int, default=64)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--time-reverse", action="store_true", help="enable time-reversal augmentation")
+    ap.add_argument("--quiet", action="store_true")
+    a = ap.parse_args(argv)
+    from swarmrt.predictor.windows import windows_from_dataset  # lazy: not needed by train()
+
+    wt = windows_from_dataset(a.data, a.scenarios, "train")
+    wv = windows_from_dataset(a.data, a.scenarios, "val")
+    cfg = PredictorConfig(
+        model=a.model,
+        epochs=a.epochs,
+        width=a.width,
+        seed=a.seed,
+        num_threads=a.threads,
+        aug_time_reverse=a.time_reverse,
+    )
+    model, hist = train(wt, wv, cfg, progress=not a.quiet)
+    metrics = {k: hist[-1][k] for k in ("val_ade", "val_fde") if hist and k in hist[-1]}
+    if hist and "val_ade" in hist[0]:
+        b = min(hist, key=lambda r: r["val_ade"])
+        metrics = {"val_ade": b["val_ade"], "val_fde": b["val_fde"], "best_epoch": b["epoch"]}
+    save_checkpoint(a.out, model, cfg, data_hash=data_hash(wt, wv), metrics=metrics)
+    print(f"wrote {a.out} {metrics}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
