@@ -52,6 +52,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     _add_bench(sub)
     importlib.import_module("swarmrt.dataset.commands").add_parser(sub)
+    ev = sub.add_parser("eval", help="evaluations that reproduce the paper's tables")
+    esub = ev.add_subparsers(dest="eval", required=True)
+    ep = esub.add_parser(
+        "prediction", help="Table I: ADE/FDE of every predictor on our dataset and real data"
+    )
+    ep.set_defaults(_module="swarmrt.predictor.evaluate")
+    importlib.import_module("swarmrt.predictor.evaluate").add_arguments(ep)
+    tr = sub.add_parser("train", help="train learned models (torch)")
+    tsub = tr.add_subparsers(dest="train", required=True)
+    tsub.add_parser("predictor", help="train the trajectory predictor (see: swarmrt train predictor --help)")
     for name, mod in (("run", "swarmrt.launch"), ("demo", "swarmrt.launch")):
         try:
             m = importlib.import_module(mod)
@@ -62,11 +72,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:2] == ["train", "predictor"]:  # its own argparse (python -m swarmrt.predictor.train)
+        return int(importlib.import_module("swarmrt.predictor.train").main(argv[2:]) or 0)
     args = build_parser().parse_args(argv)
     if getattr(args, "_missing", None):
         print(f"swarmrt: this command is not available: {args._missing}", file=sys.stderr)
         return 2
-    if args.command == "bench":
+    if args.command in ("bench", "eval"):
         return int(importlib.import_module(args._module).run(args) or 0)
     return int(args.func(args) or 0)
 

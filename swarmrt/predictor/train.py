@@ -165,9 +165,7 @@ def data_hash(*ws) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(
-        prog="python -m swarmrt.predictor.train", description=__doc__.splitlines()[0]
-    )
+    ap = argparse.ArgumentParser(prog="swarmrt train predictor", description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, type=Path, help="dataset directory")
     ap.add_argument("--out", required=True, type=Path, help="checkpoint path to write")
     ap.add_argument("--model", default="decoupled", choices=MODEL_NAMES)
