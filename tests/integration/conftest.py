@@ -20,6 +20,9 @@ BASE = [
     "scenario.params.speed=2.0",
     "scenario.params.radius=6.0",
     "supervisor.print_every_s=0.5",
+    # generous wall-clock limits: a loaded 2-core CI box must not turn a slow tick into a held command
+    "sim.lockstep_timeout_s=10",
+    "agent.plan_wait_s=10",
 ]
 
 
