@@ -17,6 +17,7 @@ BENCHES = {
         "closed-loop DNMPC solver benchmark (GN-RTI vs ipopt vs Opti) and --horizon-sweep",
     ),
     "bus": ("swarmrt.bench.bus", "one-way latency/throughput of the bus layer vs raw zenoh vs UDP"),
+    "predict": ("swarmrt.bench.predict", "latency of one forward pass per predictor for 70 agents x 8 x 3"),
     "swarm": ("swarmrt.bench.swarm", "lockstep runs with 3/10/30 UAVs as real processes: tick cost, memory"),
 }
 

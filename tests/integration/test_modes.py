@@ -30,7 +30,9 @@ def test_estop_latches_every_agent_into_hover(launch):
     speed = np.linalg.norm(np.diff(ticks.pos, axis=0), axis=-1) / cfg.nmpc.dt  # (K-1, M)
     assert speed[:3].mean() > 1.5  # flying the 2 m/s circle at the start
     assert speed[-20:].max() < 0.1  # hovering at the end, while the reference kept moving
-    last5 = slice(-int(5.0 / cfg.nmpc.dt), None)  # over the last 5 s: the UAVs stay put, the reference does not
+    last5 = slice(
+        -int(5.0 / cfg.nmpc.dt), None
+    )  # over the last 5 s: the UAVs stay put, the reference does not
     assert np.ptp(ticks.pos[last5], axis=0).max() < 0.1
     assert np.linalg.norm(ticks.ref[-1] - ticks.ref[last5][0], axis=-1).min() > 5.0
 
