@@ -24,7 +24,9 @@ def test_estop_latches_every_agent_into_hover(launch):
     with Bus(loopback_config(free_ports(1)[0], [launcher.ports["supervisor"]])) as bus:
         pub = bus.publisher(keys.estop(cfg.swarm), block=True)
         assert pub.wait_matching(5.0)
-        pub.put(EStop(header=Header(src="test", seq=0, stamp=0.0), reason="integration test"))
+        for i in range(5):  # latched and idempotent: repeat it, a new session's first put can be lost
+            pub.put(EStop(header=Header(src="test", seq=i, stamp=0.0), reason="integration test"))
+            time.sleep(0.05)
         assert launcher.wait() == 0
     ticks = read_ticks_csv(out / "ticks.csv")
     speed = np.linalg.norm(np.diff(ticks.pos, axis=0), axis=-1) / cfg.nmpc.dt  # (K-1, M)
