@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -27,16 +26,10 @@ ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
 
 
 def latency_ms(method, rate_hz: float, agents: int = 70, repeats: int = 30) -> float:
-    rng = np.random.default_rng(0)
-    past = np.cumsum(rng.normal(size=(1, agents, 8, 3)) * 0.1, axis=2)
-    mask = np.ones((1, agents), dtype=bool)
-    method.predict(past, mask, rate_hz)
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        method.predict(past, mask, rate_hz)
-        ts.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(ts))
+    """Median forward-pass time [ms] for one scene of ``agents`` x 8 x 3 (``swarmrt bench predict``'s protocol)."""
+    from swarmrt.bench.predict import measure
+
+    return measure(method, agents, repeats, rate_hz)["median"]
 
 
 def _row(name: str, method, w: Windows) -> dict:
