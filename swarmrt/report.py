@@ -13,23 +13,22 @@ from typing import Any
 
 import numpy as np
 
-from swarmrt.metrics import constrained_pairs, formation_rmse, min_separation_where, summarize, tracking_rmse
+from swarmrt.metrics import run_metrics, summarize
 
 SKIP_S = 1.0
 
 
 def formation_metrics(t: np.ndarray, pos: np.ndarray, ref: np.ndarray, d_ref: np.ndarray, dt: float) -> dict:
-    """pos/ref (K, M, 3); d_ref (M, M)."""
-    skip = int(round(SKIP_S / dt))
-    track, per_uav = tracking_rmse(pos, ref, skip)
-    sep = min_separation_where(pos)
+    """pos/ref (K, M, 3); d_ref (M, M). :func:`swarmrt.metrics.run_metrics` under metrics.json's key names."""
+    m = run_metrics(pos, ref, d_ref, skip=int(round(SKIP_S / dt)))
+    pair, tick = m["min_separation_pair"], m["min_separation_tick"]
     return {
-        "formation_rmse_m": formation_rmse(pos, constrained_pairs(d_ref), d_ref, skip),
-        "tracking_rmse_m": track,
-        "min_separation_m": sep.value,
-        "min_separation_pair": list(sep.pair) if sep.pair is not None else None,
-        "min_separation_t_s": float(t[sep.tick]) if sep.tick is not None else None,
-        "per_uav_tracking": [float(x) for x in per_uav],
+        "formation_rmse_m": m["formation_rmse"],
+        "tracking_rmse_m": m["tracking_rmse"],
+        "min_separation_m": m["min_separation"],
+        "min_separation_pair": list(pair) if pair is not None else None,
+        "min_separation_t_s": float(t[tick]) if tick is not None else None,
+        "per_uav_tracking": [float(x) for x in m["tracking_rmse_per_uav"]],
         "skip_s": SKIP_S,
     }
 

@@ -36,16 +36,15 @@ def _methods(args: argparse.Namespace) -> dict:
     except ImportError:
         return out
     torch.set_num_threads(args.threads)
-    from swarmrt.predictor.model import LearnedPredictor, PredictorConfig, load_checkpoint
+    from swarmrt.predictor.evaluate import load_checkpoint_specs
+    from swarmrt.predictor.model import LearnedPredictor, PredictorConfig
     from swarmrt.predictor.nets import MODEL_NAMES
 
     for name in MODEL_NAMES:
         out[{"decoupled": "ours", "coupled": "lbebm-coupled"}.get(name, name)] = LearnedPredictor(
             PredictorConfig(model=name), rate_hz=10.0
         ).eval()
-    for spec in args.ckpt:
-        name, _, path = spec.partition("=")
-        out[name] = load_checkpoint(path)[0]
+    out.update(load_checkpoint_specs(args.ckpt))
     return out
 
 

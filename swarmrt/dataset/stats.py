@@ -22,6 +22,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from swarmrt.dataset.annotate import N_SECTORS, Intention
+from swarmrt.metrics import pair_distances
 
 MIN_SPEED_MPS = 0.5
 MOMENTS = ("inter_uav_distance_m", "speed_mps", "turning_intensity_inv_m")
@@ -35,12 +36,6 @@ def _moments(x: np.ndarray) -> dict[str, float]:
     if x.size == 0:
         return {"mean": float("nan"), "std": float("nan")}
     return {"mean": float(x.mean()), "std": float(x.std())}
-
-
-def pair_distances(pos: np.ndarray) -> np.ndarray:
-    """Distances (K, M(M-1)/2) [m] of every pair i < j of ``pos`` (K, M, 3)."""
-    i, j = np.triu_indices(pos.shape[1], k=1)
-    return np.linalg.norm(pos[:, i] - pos[:, j], axis=-1)
 
 
 def turning_intensity(vel: np.ndarray, acc: np.ndarray, min_speed_mps: float = MIN_SPEED_MPS) -> np.ndarray:
@@ -73,7 +68,7 @@ def scenario_stats(
     return {
         "frames": int(k),
         "rate_hz": float(rate_hz),
-        "inter_uav_distance_m": _moments(pair_distances(pos)) if pos.shape[1] > 1 else _moments([]),
+        "inter_uav_distance_m": _moments(pair_distances(pos)[0]) if pos.shape[1] > 1 else _moments([]),
         "speed_mps": _moments(np.linalg.norm(vel, axis=-1)),
         "turning_intensity_inv_m": _moments(kap[np.isfinite(kap)]),
         "intention_counts": {name: int(np.sum(intention == code)) for name, code in INTENTIONS.items()},

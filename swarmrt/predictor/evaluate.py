@@ -47,8 +47,9 @@ def _row(name: str, method, w: Windows) -> dict:
     }
 
 
-def _methods(ckpts: list[str]) -> dict:
-    out = {name: make_classical(name) for name in CLASSICAL}
+def load_checkpoint_specs(ckpts: list[str]) -> dict:
+    """``NAME=PATH`` specs -> {NAME: learned predictor}, each with ``params_m`` and its training ``rate``."""
+    out = {}
     for spec in ckpts:
         name, sep, path = spec.partition("=")
         if not sep:
@@ -60,6 +61,10 @@ def _methods(ckpts: list[str]) -> dict:
         model.rate = float(ckpt.get("rate_hz") or 0.0)
         out[name] = model
     return out
+
+
+def _methods(ckpts: list[str]) -> dict:
+    return {**{name: make_classical(name) for name in CLASSICAL}, **load_checkpoint_specs(ckpts)}
 
 
 def _evaluate(windows: dict[str, Windows], methods: dict) -> dict:
