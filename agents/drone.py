@@ -12,19 +12,22 @@ they were entered; ``land`` descends at 0.5 m/s from there to z = 0.
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from agents.inbox import PlanInbox
+from agents.residual_feed import ResidualFeed
 from bus_schemas import Command, DroneState, Header, PlanBroadcast
 from sim.scenarios import Scenario
 from swarmrt.config import RunConfig
+from swarmrt.dynamics import PointMassParams
 from swarmrt.linkemu import LinkTable
 from swarmrt.nmpc import NmpcController, NmpcResult
 from swarmrt.predictor import make_predictor
-from swarmrt.residual import make_residual
+from swarmrt.residual import ZeroResidual, make_residual
 
 LAND_SPEED = 0.5  # [m/s]
 
@@ -59,7 +62,9 @@ class DroneAgent:
         self.ctrl = NmpcController(nmpc_cfg)
         self.inbox = PlanInbox(uav, self.neighbours, links or LinkTable(cfg.links, cfg.seed), cfg.nmpc.dt)
         self.predictor = make_predictor(cfg.agent.predictor)
-        self.residual = make_residual(cfg.agent.residual)
+        self.residual = self._load_residual(cfg)
+        params = PointMassParams(mass=cfg.nmpc.mass, g0=cfg.nmpc.g0)
+        self.feed = ResidualFeed(self.residual, cfg.nmpc.dt, params.mass, params.gravity, cfg.nmpc.horizon)
         self.deadline_ms = cfg.agent.deadline_ms or 1e3 * cfg.nmpc.dt
         self.src = f"uav{uav}"
         self.mode = "fly"
@@ -67,8 +72,27 @@ class DroneAgent:
         self.tick_ms: list[float] = []  # wall time of each tick [ms]
         self.tick_cpu_ms: list[float] = []  # CPU time of this thread in each tick [ms]: immune to contention
         self.last: TickOutput | None = None
+        self.last_delta: np.ndarray | None = None  # (T, 3) residual forecast of the last tick, None = zero
         self.deadline_misses = 0
         self._grid = cfg.nmpc.dt * np.arange(cfg.nmpc.horizon + 1)
+
+    def _load_residual(self, cfg: RunConfig):
+        """This UAV's residual model; with ``agent.residual_fallback`` a missing torch/checkpoint flies nominal."""
+        choice = cfg.residual_for(self.uav)
+        try:
+            model = make_residual(choice.model, choice.ckpt, horizon=cfg.nmpc.horizon)
+        except (ImportError, OSError, ValueError) as exc:
+            if not cfg.agent.residual_fallback:
+                raise
+            print(
+                f"uav{self.uav}: residual model {choice.model!r} unavailable ({exc}); flying nominal DNMPC (zero)",
+                file=sys.stderr,
+            )
+            return ZeroResidual()
+        if model.horizon > cfg.nmpc.horizon:
+            print(f"uav{self.uav}: residual horizon T={model.horizon} > N={cfg.nmpc.horizon}; using the first N",
+                  file=sys.stderr)  # fmt: skip
+        return model
 
     # ------------------------------------------------------------------ modes
     def set_mode(self, mode: str, t: float, pos: np.ndarray) -> None:
@@ -97,8 +121,10 @@ class DroneAgent:
         x0 = np.array([*state.pos, *state.vel], dtype=float)
         self.inbox.release(t)
         nbrs = self.inbox.neighbour_inputs(t, self.d_ref, self.predictor)
-        delta = self.residual.predict(None)
-        res = self.ctrl.step(t, x0, self.reference(t), nbrs, delta)
+        delta, spread = self.feed.forecast(state.k, t, x0[:3], x0[3:], self.ctrl.previous)
+        res = self.ctrl.step(t, x0, self.reference(t), nbrs, delta, spread)
+        self.feed.applied(state.k, res.u0)
+        self.last_delta = delta
         cmd = Command(
             header=Header(src=self.src, seq=state.k, stamp=t),
             uav=self.uav,

@@ -181,6 +181,10 @@ class AgentProcess:
             torch_loaded="torch" in sys.modules,
             peak_rss_mb=_peak_rss_mb(),
             links=links,
+            residual_model=a.residual.name,
+            residual_ms_median=_q(a.feed.ms, 50),
+            residual_ms_p99=_q(a.feed.ms, 99),
+            residual_failures=a.feed.failures,
         )
 
 

@@ -224,6 +224,10 @@ class AgentReport(Message):
     torch_loaded: bool
     peak_rss_mb: NonNegFloat
     links: Annotated[list[LinkReport], Field(max_length=64)]
+    residual_model: Annotated[str, Field(max_length=32)] = "zero"
+    residual_ms_median: OptMs = None
+    residual_ms_p99: OptMs = None
+    residual_failures: Count = 0
 
 
 ALL_MESSAGES: tuple[type[Message], ...] = (

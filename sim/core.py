@@ -27,7 +27,7 @@ class Simulator:
             cfg.nmpc.dt,
             cfg.sim.substeps,
             cfg.seed,
-            self.scenario.x0(),
+            self._x0(),
         )
         self.n_uav = self.scenario.n_uav
         self.hover = params.hover_force()
@@ -36,6 +36,14 @@ class Simulator:
         self.failsafe_ticks = 0  # UAV-ticks flown on the hover failsafe
         self._missing = np.zeros(self.n_uav, dtype=int)
         self._failsafe_after = int(np.ceil(cfg.sim.failsafe_after_s / cfg.nmpc.dt))
+
+    def _x0(self) -> np.ndarray:
+        """Start states (M, 6): the scenario's, positions jittered by ``sim.x0_jitter`` (seeded)."""
+        x0 = np.array(self.scenario.x0(), dtype=float)
+        if self.cfg.sim.x0_jitter > 0:
+            rng = np.random.default_rng([int(self.cfg.seed), 0x5EED])
+            x0[:, :3] += rng.normal(0.0, self.cfg.sim.x0_jitter, (x0.shape[0], 3))
+        return x0
 
     @property
     def k(self) -> int:

@@ -2,7 +2,9 @@
 
 swarmrt demo [--out DIR]                      fly the default 3-UAV triangle with link faults
 swarmrt run CONFIG.yaml [--set k=v ...]       spawn sim + agents + supervisor as OS processes
-swarmrt bench nmpc|bus|swarm [--json FILE]    benchmarks (print a table, write JSON)
+swarmrt bench nmpc|bus|predict|residual|swarm [--json FILE]   benchmarks (print a table, write JSON)
+swarmrt eval prediction|control|formation|noise|horizon|tsne    the paper's tables and figures
+swarmrt train predictor|residual|refiner                        learned models (torch)
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ BENCHES = {
     ),
     "bus": ("swarmrt.bench.bus", "one-way latency/throughput of the bus layer vs raw zenoh vs UDP"),
     "predict": ("swarmrt.bench.predict", "latency of one forward pass per predictor for 70 agents x 8 x 3"),
+    "residual": ("swarmrt.bench.residual", "latency of one residual estimate (DDIM) for 1 and 70 agents"),
     "swarm": ("swarmrt.bench.swarm", "lockstep runs with 3/10/30 UAVs as real processes: tick cost, memory"),
 }
 
@@ -36,6 +39,20 @@ def _add_bench(sub: argparse._SubParsersAction) -> None:
             importlib.import_module(mod).add_arguments(bp)
         except ModuleNotFoundError as exc:  # a benchmark whose module is not there yet
             bp.set_defaults(_missing=str(exc))
+
+
+EVALS = {
+    "control": "Table III: force-prediction and tracking error of DNMPC and GP/DNN/GPT/DM-NMPC",
+    "formation": "Table IV: formation RMSE at d_ref in {1.2, 0.8} m x v in {8, 10} m/s",
+    "noise": "Fig. 5: inter-UAV distance convergence under Gaussian and Cauchy disturbances",
+    "horizon": "Fig. 6: hover tracking error and solve time against the NMPC horizon N",
+    "tsne": "Fig. 7: t-SNE of true against estimated residuals",
+}
+TRAINERS = {
+    "predictor": ("swarmrt.predictor.train", "train the trajectory predictor"),
+    "residual": ("swarmrt.residual.train", "train a residual model: diffusion, gp, dnn or gpt"),
+    "refiner": ("swarmrt.predictor.refine", "train the diffusion refinement of the predictor's forecast"),
+}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -60,9 +77,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ep.set_defaults(_module="swarmrt.predictor.evaluate")
     importlib.import_module("swarmrt.predictor.evaluate").add_arguments(ep)
+    for name, help_ in EVALS.items():
+        e = esub.add_parser(
+            name,
+            help=help_,
+            description=importlib.import_module(f"swarmrt.evaluation.{name}").__doc__,
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        e.set_defaults(_module=f"swarmrt.evaluation.{name}")
+        importlib.import_module(f"swarmrt.evaluation.{name}").add_arguments(e)
     tr = sub.add_parser("train", help="train learned models (torch)")
     tsub = tr.add_subparsers(dest="train", required=True)
-    tsub.add_parser("predictor", help="train the trajectory predictor (see: swarmrt train predictor --help)")
+    for name, (_, help_) in TRAINERS.items():
+        tsub.add_parser(name, help=f"{help_} (see: swarmrt train {name} --help)")
     for name, mod in (("run", "swarmrt.launch"), ("demo", "swarmrt.launch")):
         try:
             m = importlib.import_module(mod)
@@ -74,8 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv[:2] == ["train", "predictor"]:  # its own argparse (python -m swarmrt.predictor.train)
-        return int(importlib.import_module("swarmrt.predictor.train").main(argv[2:]) or 0)
+    if argv[:1] == ["train"] and len(argv) > 1 and argv[1] in TRAINERS:  # each trainer has its own argparse
+        return int(importlib.import_module(TRAINERS[argv[1]][0]).main(argv[2:]) or 0)
     args = build_parser().parse_args(argv)
     if getattr(args, "_missing", None):
         print(f"swarmrt: this command is not available: {args._missing}", file=sys.stderr)

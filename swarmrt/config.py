@@ -57,14 +57,39 @@ class SimConfig(_Strict):
     disturbances: DisturbanceConfig = DisturbanceConfig()
     lockstep_timeout_s: float = Field(1.0, gt=0, description="wall time to wait for a command before holding")
     startup_timeout_s: float = Field(30.0, gt=0, description="wall time to wait for every process")
+    x0_jitter: float = Field(
+        0.0, ge=0, description="std of a seeded random offset of every UAV's start position [m]"
+    )
     failsafe_after_s: float = Field(
         0.5, gt=0, description="sim time without commands after which a UAV's flight controller hovers"
     )
 
 
+ResidualName = Literal["zero", "gp", "dnn", "gpt", "diffusion"]
+
+
+class ResidualChoice(_Strict):
+    """One UAV's residual model, overriding ``agent.residual`` / ``agent.residual_ckpt``."""
+
+    model: ResidualName = "zero"
+    ckpt: str | None = Field(None, description="checkpoint path (None: the shipped one for the model)")
+
+
 class AgentConfig(_Strict):
     predictor: Literal["cv"] = Field("cv", description="neighbour predictor (cv: constant velocity)")
-    residual: Literal["zero"] = Field("zero", description="residual model (zero: nominal DNMPC)")
+    residual: ResidualName = Field(
+        "zero",
+        description="residual model Delta-hat: zero (nominal DNMPC), gp, dnn, gpt, diffusion (DM-NMPC)",
+    )
+    residual_ckpt: str | None = Field(
+        None, description="checkpoint of a learned residual (None: swarmrt/residual/checkpoints/<model>.pt)"
+    )
+    residual_per_uav: dict[int, ResidualChoice] = Field(
+        {}, description="per-UAV overrides, e.g. {0: {model: gp, ckpt: gp.pt}}"
+    )
+    residual_fallback: bool = Field(
+        False, description="if torch or the checkpoint is missing, fly nominal (zero) with a warning"
+    )
     max_neighbours: int | None = Field(None, ge=1, description="nearest neighbours kept (None: all)")
     deadline_ms: float | None = Field(None, gt=0, description="tick compute budget (None: control period)")
     status_every: int = Field(10, ge=1, description="publish AgentStatus every this many ticks")
@@ -95,6 +120,17 @@ class RunConfig(_Strict):
     supervisor: SupervisorConfig = SupervisorConfig()
     links: LinkConfig = LinkConfig()
     bus: BusSection = BusSection()
+
+    def residual_for(self, uav: int) -> ResidualChoice:
+        """UAV ``uav``'s residual model and checkpoint (a learned model without ``ckpt`` gets the shipped
+        ``swarmrt/residual/checkpoints/<model>.pt``)."""
+        choice = self.agent.residual_per_uav.get(uav) or ResidualChoice(
+            model=self.agent.residual, ckpt=self.agent.residual_ckpt
+        )
+        if choice.ckpt is None and choice.model != "zero":
+            shipped = resources.files("swarmrt.residual").joinpath("checkpoints", f"{choice.model}.pt")
+            choice = ResidualChoice(model=choice.model, ckpt=str(shipped))
+        return choice
 
     def build_scenario(self) -> Scenario:
         return make_scenario(self.scenario.name, **self.scenario.params)

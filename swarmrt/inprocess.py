@@ -19,7 +19,8 @@ from swarmrt.config import RunConfig
 @dataclass
 class RunRecord:
     """Per-tick arrays of a run. t (K,), pos/vel (K, M, 3), ref (K, M, 3), force (K, M, 3), residual (K, M, 3)
-    true residual over the period that starts at t_k, status (K, M)."""
+    true residual over the period that starts at t_k, delta_hat (K, M, 3) the agents' forecast of it (row 0 of
+    their residual forecast; zeros for the nominal model and during the model's warm-up), status (K, M)."""
 
     t: np.ndarray
     pos: np.ndarray
@@ -28,6 +29,7 @@ class RunRecord:
     force: np.ndarray
     residual: np.ndarray
     status: np.ndarray
+    delta_hat: np.ndarray
     agents: list[DroneAgent] = field(default_factory=list)
     wall_s: float = 0.0
 
@@ -39,6 +41,7 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None) -> Ru
     t, pos, vel = np.zeros(K), np.zeros((K, M, 3)), np.zeros((K, M, 3))
     ref, force, resid = np.zeros((K, M, 3)), np.zeros((K, M, 3)), np.zeros((K, M, 3))
     status = np.empty((K, M), dtype=object)
+    delta_hat = np.zeros((K, M, 3))
     wall = time.perf_counter()
     for k in range(K):
         states = sim.states()
@@ -48,6 +51,8 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None) -> Ru
             pos[k, i], vel[k, i] = states[i].pos, states[i].vel
             ref[k, i] = agents[i].reference(sim.t)[0, :3]
             force[k, i], status[k, i] = o.command.force, o.command.status
+            if agents[i].last_delta is not None:
+                delta_hat[k, i] = agents[i].last_delta[0]
             if o.plan is not None:
                 for a in agents:
                     if i in a.neighbours:
@@ -56,4 +61,4 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None) -> Ru
         resid[k] = sim.world.last_residual
         if progress is not None:
             progress(k)
-    return RunRecord(t, pos, vel, ref, force, resid, status, agents, time.perf_counter() - wall)
+    return RunRecord(t, pos, vel, ref, force, resid, status, delta_hat, agents, time.perf_counter() - wall)

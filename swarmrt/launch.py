@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from swarmrt.config import ConfigError, RunConfig, dump_config, load_config
+from swarmrt.config import ConfigError, ResidualChoice, RunConfig, dump_config, load_config
 from swarmrt.fileio import atomic_write_text
 
 
@@ -163,7 +163,44 @@ class Launcher:
                 c.proc.wait()
 
 
+def preflight_residuals(cfg: RunConfig) -> RunConfig:
+    """Check every UAV's learned residual model can load (torch installed, checkpoint present) before any
+    process starts. With ``agent.residual_fallback`` the UAVs whose model cannot load fly nominal DNMPC (one
+    clear message); otherwise ``ConfigError`` naming the key."""
+    import importlib.util
+
+    has_torch = importlib.util.find_spec("torch") is not None
+    missing: dict[int, str] = {}
+    for uav in range(cfg.n_uav):
+        choice = cfg.residual_for(uav)
+        if choice.model == "zero":
+            continue
+        if not has_torch:
+            missing[uav] = f"{choice.model}: torch is not installed (pip install -e '.[ml]')"
+        elif not Path(choice.ckpt).is_file():
+            missing[uav] = f"{choice.model}: checkpoint {choice.ckpt} not found"
+    if not missing:
+        return cfg
+    first = next(iter(missing.values()))
+    if not cfg.agent.residual_fallback:
+        raise ConfigError(f"agent.residual_ckpt: {first} (set agent.residual_fallback=true to fly nominal)")
+    print(
+        f"swarmrt: residual model unavailable for UAV(s) {sorted(missing)} ({first}); "
+        "falling back to nominal DNMPC (zero residual) for them",
+        file=sys.stderr,
+    )
+    per = dict(cfg.agent.residual_per_uav)
+    for uav in missing:
+        per[uav] = ResidualChoice(model="zero")
+    return cfg.model_copy(update={"agent": cfg.agent.model_copy(update={"residual_per_uav": per})})
+
+
 def run(cfg: RunConfig, out: Path) -> int:
+    try:
+        cfg = preflight_residuals(cfg)
+    except ConfigError as exc:
+        print(f"swarmrt: config error: {exc}", file=sys.stderr)
+        return 2
     launcher = Launcher(cfg, out)
 
     def _terminate(signum, frame):  # noqa: ARG001

@@ -60,6 +60,14 @@ def assemble(
             "decode_errors": r.decode_errors,
             "ticks": r.ticks,
             "torch_loaded": r.torch_loaded,
+            "residual": {
+                "model": getattr(r, "residual_model", "zero"),
+                "ms": {
+                    "median": getattr(r, "residual_ms_median", None),
+                    "p99": getattr(r, "residual_ms_p99", None),
+                },
+                "failures": getattr(r, "residual_failures", 0),
+            },
             "peak_rss_mb": r.peak_rss_mb,
         }
         ticks += r.ticks

@@ -41,6 +41,10 @@ class NmpcConfig(BaseModel):
     sep_margin: float = Field(0.05, ge=0, description="margin added to d_min inside the solver [m]")
     stale_after: float = Field(0.3, gt=0, description="a plan older than this is stale [s]")
     stale_margin: float = Field(0.3, ge=0, description="extra separation around a stale neighbour [m]")
+    uncertainty_kappa: float = Field(
+        2.0, ge=0, description="residual spread -> extra separation: standard deviations (see nmpc.margin)"
+    )
+    uncertainty_cap: float = Field(0.3, ge=0, description="largest extra separation from the spread [m]")
     solver: SolverName = "rti"
     rti_iterations: int = Field(2, ge=1, le=5, description="max Gauss-Newton iterations per tick (rti)")
     rti_tol: float = Field(

@@ -23,6 +23,7 @@ import numpy as np
 from swarmrt.dynamics import NU, NX, PointMassParams, lifted_zoh
 from swarmrt.neighbours import AlignedNeighbour, NeighbourInput, align_neighbour, select_slots
 from swarmrt.nmpc.config import NmpcConfig
+from swarmrt.nmpc.margin import uncertainty_margin
 from swarmrt.nmpc.problem import build_expressions, variable_bounds
 from swarmrt.nmpc.solvers import make_solver
 
@@ -39,6 +40,7 @@ class NmpcResult:
     max_slack: float = 0.0
     neighbours: list[AlignedNeighbour] = field(default_factory=list)
     detail: str = ""
+    sep_extra: float = 0.0  # uncertainty margin added to every neighbour's separation [m]
 
     @property
     def ok(self) -> bool:
@@ -79,6 +81,11 @@ class NmpcController:
         self._prev, self._w, self._lam = None, None, None
 
     # ------------------------------------------------------------------ public
+    @property
+    def previous(self) -> NmpcResult | None:
+        """The last successful solve (its plan warm-starts the next one), or None."""
+        return self._prev
+
     def step(
         self,
         t: float,
@@ -86,11 +93,13 @@ class NmpcController:
         x_ref: np.ndarray,
         neighbours: Sequence[NeighbourInput] = (),
         delta: np.ndarray | None = None,
+        delta_std: np.ndarray | None = None,
     ) -> NmpcResult:
         """One receding-horizon step at absolute time ``t`` [s].
 
         x0 (6,) measured state; x_ref (N+1, 6) reference on ``t + k dt``; delta (T, 3) residual forecast
-        [N] with 1 <= T <= N (the last value is held beyond T) or None for zero.
+        [N] with 1 <= T <= N (the last value is held beyond T) or None for zero; delta_std (T, 3) [N] its
+        spread, which widens every neighbour's separation by :func:`swarmrt.nmpc.margin.uncertainty_margin`.
         """
         self.stats.ticks += 1
         err = self._validate(x0, x_ref, delta)
@@ -101,6 +110,10 @@ class NmpcController:
         x0 = np.asarray(x0, dtype=float).reshape(NX)
         x_ref = np.asarray(x_ref, dtype=float)
         aligned = self._align(t, x0, neighbours)
+        c = self.cfg
+        extra = uncertainty_margin(delta_std, self.N, c.dt, c.mass, c.uncertainty_kappa, c.uncertainty_cap)
+        for a in aligned:
+            a.d_sep += extra
         P = self._params(x_ref, d, aligned)
         lbw, ubw = variable_bounds(self.layout, x0, self.u_min, self.u_max)
         w0 = self._warm_start(t, x0, d)
@@ -115,7 +128,7 @@ class NmpcController:
         if out is None or not out.ok:
             self.stats.failures += 1
             res = self._fallback(t, d, None, detail if out is None else out.status)
-            res.solve_ms, res.neighbours = solve_ms, aligned
+            res.solve_ms, res.neighbours, res.sep_extra = solve_ms, aligned, extra
             return res
         xs, us, ss = self.layout.split_w(out.w)
         self._w, self._lam = out.w, out.lam_g
@@ -129,6 +142,7 @@ class NmpcController:
             out.iterations,
             float(ss.max()) if ss.size else 0.0,
             aligned,
+            sep_extra=extra,
         )
         self._prev = res
         return res

@@ -1,0 +1,205 @@
+"""What ``swarmrt eval control|formation|noise|horizon`` share: methods, closed-loop cases run in spawned worker
+processes, mean ± std over seeds, tables and JSON.
+
+Methods (JSON names, paper Tables III-IV): ``dnmpc`` nominal DNMPC (zero residual), ``gp``, ``dnn``, ``gpt``,
+``dm`` (diffusion: DM-NMPC); each learned one flies with its checkpoint (``--ckpt-dir DIR`` holding
+``<model>.pt``; default the shipped ``swarmrt/residual/checkpoints``). Seeds: evaluation seed s runs the
+config with ``seed = EVAL_SEED0 + s`` (paths, gusts and noise all differ from the dataset's seed 0, on which
+the models were trained). Per run (in-process lockstep, :func:`swarmrt.inprocess.run_inprocess`), after
+``skip_s`` of warm-up:
+
+* ``tracking_err_m``: RMS over ticks and UAVs of ``||p - p_ref||`` (3-D);
+* ``force_err_n``: RMS over ticks and UAVs of ``||Delta-hat_t - Delta_t||`` (3-D), Delta-hat the first row of the
+  forecast the NMPC used at tick t, Delta the simulator's true residual over that tick (for ``dnmpc``,
+  Delta-hat = 0, so this is the RMS residual itself);
+* ``formation_rmse_m``: RMS of ``C_ij = ||p_i - p_j|| - d_ref`` over the formation pairs (paper eq. 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import os
+import sys
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+METHODS: dict[str, str] = {"dnmpc": "zero", "gp": "gp", "dnn": "dnn", "gpt": "gpt", "dm": "diffusion"}
+EVAL_SEED0 = 1000
+
+
+def shipped_ckpt_dir() -> Path:
+    return Path(str(resources.files("swarmrt.residual").joinpath("checkpoints")))
+
+
+def method_tree(method: str, ckpt_dir: Path | None) -> dict[str, Any]:
+    """Config overrides that select ``method``'s residual model."""
+    model = METHODS[method]
+    if model == "zero":
+        return {"agent": {"residual": "zero"}}
+    return {
+        "agent": {"residual": model, "residual_ckpt": str((ckpt_dir or shipped_ckpt_dir()) / f"{model}.pt")}
+    }
+
+
+def check_methods(methods: Sequence[str], ckpt_dir: Path | None) -> None:
+    """Fail early, naming the method and how to make its checkpoint, if one cannot fly."""
+    for m in methods:
+        if m not in METHODS:
+            raise SystemExit(f"--methods: unknown method {m!r} (choose from {', '.join(METHODS)})")
+        if METHODS[m] == "zero":
+            continue
+        path = Path(method_tree(m, ckpt_dir)["agent"]["residual_ckpt"])
+        if not path.is_file():
+            raise SystemExit(
+                f"method {m}: checkpoint {path} not found; make it with "
+                f"`swarmrt train residual --model {METHODS[m]} --data DIR --out {path}`"
+            )
+
+
+@dataclass
+class Case:
+    """One closed-loop run: ``labels`` (e.g. method, scenario, seed) and the RunConfig tree."""
+
+    labels: dict[str, Any]
+    tree: dict[str, Any]
+    skip_s: float = 2.0
+    traces: bool = False  # also return the pair-distance time series
+    result: dict[str, Any] = field(default_factory=dict)
+
+
+def run_case(case: Case) -> dict[str, Any]:
+    """Worker: run one case in-process and reduce it to metrics (plus traces if asked)."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+    from swarmrt.config import RunConfig
+    from swarmrt.inprocess import run_inprocess
+    from swarmrt.metrics import constrained_pairs, formation_rmse, pair_distances
+
+    cfg = RunConfig.model_validate(case.tree)
+    rec = run_inprocess(cfg)
+    k0 = int(round(case.skip_s / cfg.nmpc.dt))
+    d_ref = rec.agents[0].d_ref
+    pairs = constrained_pairs(d_ref)
+    track = np.linalg.norm(rec.pos[k0:] - rec.ref[k0:], axis=-1)
+    ferr = np.linalg.norm(rec.delta_hat[k0:] - rec.residual[k0:], axis=-1)
+    solve = np.concatenate([a.ctrl.stats.solve_ms for a in rec.agents])
+    out: dict[str, Any] = {
+        **case.labels,
+        "tracking_err_m": float(np.sqrt(np.mean(track**2))),
+        "force_err_n": float(np.sqrt(np.mean(ferr**2))),
+        "formation_rmse_m": float(formation_rmse(rec.pos, pairs, d_ref, skip=k0)),
+        "min_separation_m": float(np.min(pair_distances(rec.pos)[0])),
+        "fallback_ticks": int(np.sum(rec.status != "ok")),
+        "residual_failures": int(sum(a.feed.failures for a in rec.agents)),
+        "solve_ms_median": float(np.median(solve)),
+        "solve_ms_p90": float(np.percentile(solve, 90)),
+        "residual_ms_median": float(np.median(np.concatenate([a.feed.ms for a in rec.agents])))
+        if any(a.feed.ms for a in rec.agents)
+        else 0.0,
+    }
+    if case.traces:
+        dist, _ = pair_distances(rec.pos, pairs)
+        out["t"] = rec.t.tolist()
+        out["pair_dist_m"] = dist.tolist()
+        out["d_ref_m"] = [float(d_ref[i, j]) for i, j in pairs]
+    return out
+
+
+def run_cases(cases: list[Case], jobs: int, desc: str) -> list[dict[str, Any]]:
+    """Run every case (spawned workers when jobs > 1), with a progress bar; results in case order."""
+    from tqdm import tqdm
+
+    if jobs <= 1:
+        return [run_case(c) for c in tqdm(cases, desc=desc, unit="run", file=sys.stderr)]
+    ctx = multiprocessing.get_context("spawn")  # never fork a process that holds torch state
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        futs = [pool.submit(run_case, c) for c in cases]
+        for _ in tqdm(as_completed(futs), total=len(futs), desc=desc, unit="run", file=sys.stderr):
+            pass
+        return [f.result() for f in futs]
+
+
+def mean_std(values: Sequence[float]) -> dict[str, float]:
+    x = np.asarray(values, dtype=float)
+    return {
+        "mean": float(np.mean(x)),
+        "std": float(np.std(x, ddof=1)) if x.size > 1 else 0.0,
+        "n": int(x.size),
+    }
+
+
+def group(results: list[dict], keys: Sequence[str], metrics: Sequence[str]) -> list[dict[str, Any]]:
+    """Rows of mean ± std over seeds for every combination of ``keys`` (in first-seen order)."""
+    rows: dict[tuple, dict[str, Any]] = {}
+    for r in results:
+        rows.setdefault(tuple(r[k] for k in keys), {k: r[k] for k in keys})
+    for key, row in rows.items():
+        sel = [r for r in results if tuple(r[k] for k in keys) == key]
+        for m in metrics:
+            row[m] = mean_std([r[m] for r in sel])
+    return list(rows.values())
+
+
+def fmt(ms: dict[str, float], digits: int = 3) -> str:
+    return f"{ms['mean']:.{digits}f} ± {ms['std']:.{digits}f}"
+
+
+def add_common_arguments(
+    p: argparse.ArgumentParser, duration: float, methods: Sequence[str] = tuple(METHODS)
+) -> None:
+    p.add_argument("--seeds", type=int, default=10, help="trials per setting (default 10, as the paper)")
+    p.add_argument(
+        "--duration", type=float, default=duration, help=f"simulated seconds per trial (default {duration:g})"
+    )
+    p.add_argument(
+        "--methods",
+        default=",".join(methods),
+        help=f"comma list from {', '.join(METHODS)} (default: {','.join(methods)})",
+    )
+    p.add_argument(
+        "--ckpt-dir", type=Path, default=None, help="folder with <model>.pt (default: shipped checkpoints)"
+    )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=min(2, os.cpu_count() or 1),
+        help="worker processes (default: cores, max 2)",
+    )
+    p.add_argument("--json", type=Path, default=None, help="write the results as JSON")
+    p.add_argument(
+        "--png", type=Path, default=None, help="save the figure here (default: next to --json, or skip)"
+    )
+
+
+def parse_methods(text: str) -> list[str]:
+    methods = [m.strip() for m in text.split(",") if m.strip()]
+    if not methods:
+        raise SystemExit("--methods: empty list")
+    return methods
+
+
+def png_path(args: argparse.Namespace, default_name: str) -> Path | None:
+    if args.png is not None:
+        return args.png
+    return args.json.with_suffix(".png") if args.json is not None else Path(default_name)
+
+
+def write_json(path: Path | None, payload: dict[str, Any]) -> None:
+    if path is None:
+        return
+    from swarmrt.fileio import atomic_write_json
+
+    atomic_write_json(path, payload)
+    print(f"wrote {path}")

@@ -1,0 +1,113 @@
+"""``swarmrt eval formation``: formation-constraint RMSE of nominal DNMPC and GP/DNN/GPT/DM-NMPC at
+d_ref in {1.2, 0.8} m x v in {8, 10} m/s (paper Table IV).
+
+Protocol. 3-UAV equilateral triangle with side d_ref on ``triangle-circle`` (radius 20 m, 2 m altitude) at
+speed v, in the Urban environment's disturbances (:data:`swarmrt.dataset.paper.ENVIRONMENTS`: mass error, drag,
+gusty wind, force noise, downwash), d_min 0.5 m, ``--duration`` simulated seconds in lockstep; trial s uses
+seed 1000 + s. Metric: RMS of ``C_ij = ||p_i - p_j|| - d_ref`` over the three pairs after 2 s (paper eq. 1);
+mean ± std over the trials. Note the dataset's flights are slower (its speeds are Table II's, 1-5 m/s), so
+8-10 m/s asks the learned models to extrapolate.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from swarmrt.evaluation.common import (
+    EVAL_SEED0,
+    Case,
+    add_common_arguments,
+    check_methods,
+    fmt,
+    group,
+    method_tree,
+    parse_methods,
+    png_path,
+    run_cases,
+    write_json,
+)
+
+D_REFS = (1.2, 0.8)
+SPEEDS = (8.0, 10.0)
+
+
+def tree(d_ref: float, speed: float, seed: int, duration: float, method: str, ckpt_dir) -> dict:
+    from swarmrt.config import RunConfig
+    from swarmrt.dataset.paper import ENVIRONMENTS, _merge
+
+    base = {
+        "swarm": "formation",
+        "duration_s": duration,
+        "seed": seed,
+        "scenario": {
+            "name": "triangle-circle",
+            "params": {"d_ref": d_ref, "speed": speed, "radius": 20.0, "altitude": 2.0, "duration": duration},
+        },
+        "nmpc": {"d_min": 0.5},
+        "sim": {"disturbances": ENVIRONMENTS["urban"]},
+    }
+    return RunConfig.model_validate(_merge(base, method_tree(method, ckpt_dir))).model_dump(mode="json")
+
+
+def plot(rows: list[dict], path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from swarmrt.plots import save_figure
+
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    settings = list(dict.fromkeys((r["d_ref_m"], r["v_mps"]) for r in rows))
+    fig, ax = plt.subplots(figsize=(8, 4))
+    w = 0.8 / len(methods)
+    for i, m in enumerate(methods):
+        sel = [
+            next(r for r in rows if r["method"] == m and (r["d_ref_m"], r["v_mps"]) == s) for s in settings
+        ]
+        x = np.arange(len(settings)) + (i - (len(methods) - 1) / 2) * w
+        ax.bar(x, [r["formation_rmse_m"]["mean"] for r in sel], w,
+               yerr=[r["formation_rmse_m"]["std"] for r in sel], label=m, capsize=2)  # fmt: skip
+    ax.set_xticks(np.arange(len(settings)), [f"d={d:g} m\nv={v:g} m/s" for d, v in settings])
+    ax.set_ylabel("formation RMSE [m]")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend()
+    ax.set_title("swarmrt eval formation (Table IV): mean ± std over trials")
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_common_arguments(p, duration=20.0)
+
+
+def run(args: argparse.Namespace) -> int:
+    methods = parse_methods(args.methods)
+    check_methods(methods, args.ckpt_dir)
+    cases = [
+        Case(
+            {"method": m, "d_ref_m": d, "v_mps": v, "seed": s},
+            tree(d, v, EVAL_SEED0 + s, args.duration, m, args.ckpt_dir),
+        )
+        for d in D_REFS
+        for v in SPEEDS
+        for m in methods
+        for s in range(args.seeds)
+    ]
+    results = run_cases(cases, args.jobs, "eval formation")
+    rows = group(
+        results, ("method", "d_ref_m", "v_mps"), ("formation_rmse_m", "tracking_err_m", "min_separation_m")
+    )
+    print(f"\nTable IV ({args.seeds} trials x {args.duration:g} s each; formation RMSE [m], mean ± std)")
+    print(f"  {'method':<7} {'d_ref':>6} {'v':>5} {'formation RMSE':>18} {'min sep [m]':>12}")
+    for r in rows:
+        print(f"  {r['method']:<7} {r['d_ref_m']:>6.1f} {r['v_mps']:>5.0f} {fmt(r['formation_rmse_m'], 4):>18} "
+              f"{r['min_separation_m']['mean']:>12.3f}")  # fmt: skip
+    png = png_path(args, "eval_formation.png")
+    if png is not None:
+        plot(rows, png)
+        print(f"wrote {png}")
+    write_json(args.json, {"rows": rows, "trials": results, "protocol": __doc__.strip()})
+    return 0

@@ -1,0 +1,108 @@
+"""``swarmrt eval tsne``: t-SNE of the true against the estimated residuals, per method (paper Fig. 7).
+
+Protocol. Windows of the dataset's test split (``--data``, all scenarios, :func:`swarmrt.residual.data.
+windows_from_dataset` with each model's H and T; the true Delta_{t..t+T-1} is the simulator's). ``--points``
+windows are drawn at random (seed 0), the same ones for every method; each method's forecast mean (T, 3) and
+the truth are flattened to 3T-vectors, z-scored with the truth's per-feature statistics, and all embedded
+together by one scikit-learn ``TSNE`` (perplexity 30, PCA init, random_state 0), so the panels share axes.
+Beside the picture, numbers: the force RMSE [N] over the windows, and the energy distance between the
+estimated and the true 3T-dimensional distributions (0 = the same distribution; a mean-only model that
+collapses the spread scores badly here even with a low RMSE).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from swarmrt.evaluation.common import METHODS, check_methods, method_tree, parse_methods, png_path, write_json
+
+
+def energy_distance(x: np.ndarray, y: np.ndarray) -> float:
+    """Energy distance between samples x (n, d) and y (m, d): 2 E|x-y| - E|x-x'| - E|y-y'| (>= 0)."""
+
+    def mean_dist(a, b):
+        return float(np.mean(np.linalg.norm(a[:, None, :] - b[None, :, :], axis=-1)))
+
+    return 2.0 * mean_dist(x, y) - mean_dist(x, x) - mean_dist(y, y)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--data", type=Path, required=True, help="dataset folder (its test split is used)")
+    p.add_argument("--methods", default="gp,dnn,gpt,dm", help="comma list (default gp,dnn,gpt,dm)")
+    p.add_argument("--ckpt-dir", type=Path, default=None, help="folder with <model>.pt (default: shipped)")
+    p.add_argument("--points", type=int, default=500, help="windows per method (default 500)")
+    p.add_argument("--json", type=Path, default=None, help="write the numbers (and the embedding) as JSON")
+    p.add_argument("--png", type=Path, default=None, help="figure path (default: next to --json)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from sklearn.manifold import TSNE
+
+    from swarmrt.residual import make_residual
+    from swarmrt.residual.data import rmse, windows_from_dataset
+
+    methods = [m for m in parse_methods(args.methods) if METHODS.get(m) != "zero"]
+    check_methods(methods, args.ckpt_dir)
+    models = {
+        m: make_residual(METHODS[m], method_tree(m, args.ckpt_dir)["agent"]["residual_ckpt"]) for m in methods
+    }
+    H = max(m.history for m in models.values())
+    T = min(m.horizon for m in models.values())
+    w = windows_from_dataset(args.data, H, T, split="test")
+    if not len(w):
+        raise SystemExit(f"{args.data}: no test windows")
+    idx = np.sort(np.random.default_rng(0).choice(len(w), min(args.points, len(w)), replace=False))
+    w = w.subset(idx)
+    truth = w.target.reshape(len(w), -1)
+    est, rows = {}, []
+    for name, model in models.items():
+        mean, _ = model.forecast(w.hist[:, w.hist.shape[1] - model.history :], w.plan[:, : model.horizon])
+        mean = mean[:, :T]
+        est[name] = mean.reshape(len(w), -1)
+        rows.append({"method": name, "force_rmse_n": rmse(mean, w.target)["rmse"]})
+    mu, sd = truth.mean(0), truth.std(0) + 1e-9
+    z = {"true": (truth - mu) / sd, **{k: (v - mu) / sd for k, v in est.items()}}
+    for r in rows:
+        r["energy_distance"] = energy_distance(z[r["method"]], z["true"])
+    print(f"t-SNE of {len(w)} test windows x {T} ticks", file=sys.stderr)
+    emb = TSNE(n_components=2, perplexity=30, init="pca", random_state=0).fit_transform(
+        np.vstack(list(z.values()))
+    )
+    parts = dict(zip(z, np.split(emb, len(z)), strict=True))
+    print(f"\n  {'method':<6} {'force RMSE [N]':>15} {'energy distance to true':>24}")
+    for r in rows:
+        print(f"  {r['method']:<6} {r['force_rmse_n']:>15.4f} {r['energy_distance']:>24.4f}")
+    png = png_path(args, "eval_tsne.png")
+    if png is not None:
+        plot(parts, png)
+        print(f"wrote {png}")
+    write_json(args.json, {"rows": rows, "windows": len(w), "horizon": T,
+                           "embedding": {k: v.tolist() for k, v in parts.items()}, "protocol": __doc__.strip()})  # fmt: skip
+    return 0
+
+
+def plot(parts: dict[str, np.ndarray], path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from swarmrt.plots import save_figure
+
+    names = [k for k in parts if k != "true"]
+    fig, axes = plt.subplots(1, len(names), figsize=(3.2 * len(names), 3.2), squeeze=False)
+    for ax, name in zip(axes[0], names, strict=True):
+        ax.scatter(*parts["true"].T, s=4, c="tab:red", alpha=0.5, label="true Δ")
+        ax.scatter(*parts[name].T, s=4, c="tab:blue", alpha=0.5, label=f"{name} Δ̂")
+        ax.set_title(name)
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.legend(fontsize=7, loc="lower right")
+    fig.suptitle("swarmrt eval tsne (Fig. 7): true (red) vs estimated (blue) residual sequences")
+    fig.tight_layout()
+    save_figure(fig, path)
+    plt.close(fig)

@@ -1,0 +1,166 @@
+"""What every learned residual model shares: training windows, the normaliser, the base class, checkpoints.
+
+Shapes follow :mod:`swarmrt.residual.base`: hist (B, H, 15), plan (B, T, 6), target (B, T, 3) [N].
+
+Checkpoint (``torch.save`` of a dict, written atomically; loaded with ``weights_only=False``, so only load
+checkpoints you made): ``format_version``, ``model`` (registry name), ``config`` (the model's config dataclass
+as a dict), ``state`` (whatever ``get_state`` returns: tensors, arrays, numbers), ``normalizer``
+(``Normalizer.to_dict``), ``data_hash``, ``git_rev``, ``metrics``. Importing this module does not import torch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from swarmrt.residual.base import check_condition
+
+FORMAT_VERSION = 1
+
+
+@dataclass
+class ResidualWindows:
+    """Training/eval windows: hist (B, H, 15), plan (B, T, 6), target (B, T, 3) [N]; ``source`` (B,) str
+    (scenario or file each window came from)."""
+
+    hist: np.ndarray
+    plan: np.ndarray
+    target: np.ndarray
+    source: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.target.shape[0])
+
+    def subset(self, idx: np.ndarray) -> ResidualWindows:
+        return ResidualWindows(self.hist[idx], self.plan[idx], self.target[idx], self.source[idx])
+
+
+@dataclass
+class Normalizer:
+    """Per-feature affine normalisation: (x - mean) / std for hist (15,), plan (6,), target (3,).
+    Positions are re-centred on the last observed position *before* normalising (``recentre``)."""
+
+    hist_mean: np.ndarray
+    hist_std: np.ndarray
+    plan_mean: np.ndarray
+    plan_std: np.ndarray
+    target_mean: np.ndarray
+    target_std: np.ndarray
+
+    @staticmethod
+    def recentre(hist: np.ndarray, plan: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Positions relative to the last observed one (hist[:, -1, :3]; plan[:, 0, :3] when H = 0)."""
+        hist, plan = hist.copy(), plan.copy()
+        ref = hist[:, -1:, :3] if hist.shape[1] else plan[:, :1, :3]
+        if hist.shape[1]:
+            hist[..., :3] -= ref
+        plan[..., :3] -= ref
+        return hist, plan
+
+    @classmethod
+    def fit(cls, w: ResidualWindows) -> Normalizer:
+        h, p = cls.recentre(w.hist, w.plan)
+
+        def ms(x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+            x = x.reshape(-1, n)
+            if not len(x):
+                return np.zeros(n), np.ones(n)
+            return x.mean(0), np.maximum(x.std(0), 1e-6)
+
+        return cls(*ms(h, 15), *ms(p, 6), *ms(w.target, 3))
+
+    def apply(self, hist: np.ndarray, plan: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        h, p = self.recentre(hist, plan)
+        return (h - self.hist_mean) / self.hist_std, (p - self.plan_mean) / self.plan_std
+
+    def target_to(self, y: np.ndarray) -> np.ndarray:
+        return (y - self.target_mean) / self.target_std
+
+    def target_from(self, z: np.ndarray) -> np.ndarray:
+        return z * self.target_std + self.target_mean
+
+    def to_dict(self) -> dict[str, list[float]]:
+        return {f.name: np.asarray(getattr(self, f.name)).tolist() for f in dataclasses.fields(self)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Normalizer:
+        return cls(**{k: np.asarray(v, dtype=np.float64) for k, v in d.items()})
+
+
+class LearnedResidual(ABC):
+    """Base of gp / dnn / gpt / diffusion. Subclasses set ``name`` and ``Config`` (a dataclass with at least
+    ``history: int`` and ``horizon: int``) and implement ``fit``, ``_forecast``, ``get_state``, ``set_state``."""
+
+    name: ClassVar[str]
+    Config: ClassVar[type]
+
+    def __init__(self, cfg: Any, normalizer: Normalizer | None = None) -> None:
+        self.cfg = cfg
+        self.history, self.horizon = int(cfg.history), int(cfg.horizon)
+        self.normalizer = normalizer
+
+    @abstractmethod
+    def fit(self, train: ResidualWindows, val: ResidualWindows | None = None, progress: bool = True) -> dict:
+        """Fit the normaliser (``Normalizer.fit(train)``) and the model; return metrics (e.g. val RMSE [N])."""
+
+    @abstractmethod
+    def _forecast(self, hist: np.ndarray, plan: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Validated float64 hist (B, H, 15), plan (B, T, 6) -> mean, std (B, T, 3) [N]."""
+
+    @abstractmethod
+    def get_state(self) -> dict[str, Any]: ...
+
+    @abstractmethod
+    def set_state(self, state: dict[str, Any]) -> None: ...
+
+    def forecast(self, hist: np.ndarray, plan: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.normalizer is None:
+            raise RuntimeError(f"{self.name} residual model is not fitted")
+        return self._forecast(*check_condition(hist, plan, self.history, self.horizon))
+
+
+def save_residual(path: str | Path, model: LearnedResidual, data_hash: str | None, metrics: dict) -> None:
+    import torch
+
+    from swarmrt.bench import git_revision
+    from swarmrt.fileio import atomic_open
+
+    payload = {
+        "format_version": FORMAT_VERSION,
+        "model": model.name,
+        "config": dataclasses.asdict(model.cfg),
+        "state": model.get_state(),
+        "normalizer": model.normalizer.to_dict() if model.normalizer else None,
+        "data_hash": data_hash,
+        "git_rev": git_revision(),
+        "metrics": metrics,
+    }
+    with atomic_open(Path(path), "wb") as fh:
+        torch.save(payload, fh)
+
+
+def load_residual(
+    path: str | Path, registry: dict[str, type[LearnedResidual]]
+) -> tuple[LearnedResidual, dict]:
+    """(model, raw checkpoint dict). Clear errors for a missing file, another format or an unknown model."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"residual checkpoint {path} does not exist")
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    if not isinstance(ckpt, dict) or ckpt.get("format_version") != FORMAT_VERSION:
+        raise ValueError(f"{path}: not a swarmrt residual checkpoint (format_version {FORMAT_VERSION})")
+    cls = registry.get(ckpt["model"])
+    if cls is None:
+        raise ValueError(
+            f"{path}: unknown residual model {ckpt['model']!r} (available: {', '.join(registry)})"
+        )
+    model = cls(cls.Config(**ckpt["config"]), Normalizer.from_dict(ckpt["normalizer"]))
+    model.set_state(ckpt["state"])
+    return model, ckpt
