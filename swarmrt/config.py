@@ -65,7 +65,7 @@ class SimConfig(_Strict):
     )
 
 
-ResidualName = Literal["zero", "gp", "dnn", "gpt", "diffusion"]
+ResidualName = Literal["zero", "hold", "gp", "dnn", "gpt", "diffusion"]
 
 
 class ResidualChoice(_Strict):
@@ -127,7 +127,7 @@ class RunConfig(_Strict):
         choice = self.agent.residual_per_uav.get(uav) or ResidualChoice(
             model=self.agent.residual, ckpt=self.agent.residual_ckpt
         )
-        if choice.ckpt is None and choice.model != "zero":
+        if choice.ckpt is None and choice.model not in ("zero", "hold"):
             shipped = resources.files("swarmrt.residual").joinpath("checkpoints", f"{choice.model}.pt")
             choice = ResidualChoice(model=choice.model, ckpt=str(shipped))
         return choice

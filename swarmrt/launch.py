@@ -173,7 +173,7 @@ def preflight_residuals(cfg: RunConfig) -> RunConfig:
     missing: dict[int, str] = {}
     for uav in range(cfg.n_uav):
         choice = cfg.residual_for(uav)
-        if choice.model == "zero":
+        if choice.model in ("zero", "hold"):
             continue
         if not has_torch:
             missing[uav] = f"{choice.model}: torch is not installed (pip install -e '.[ml]')"

@@ -72,10 +72,10 @@ def measure(model, b: int, repeats: int, data: Path | None) -> dict[str, float]:
 def models(ckpt_dir: Path | None) -> list[tuple[str, object]]:
     from importlib import resources
 
-    from swarmrt.residual import ZeroResidual, make_residual
+    from swarmrt.residual import HoldLastResidual, ZeroResidual, make_residual
 
     root = ckpt_dir or Path(str(resources.files("swarmrt.residual").joinpath("checkpoints")))
-    out: list[tuple[str, object]] = [("dnmpc", ZeroResidual(8))]
+    out: list[tuple[str, object]] = [("dnmpc", ZeroResidual(8)), ("hold", HoldLastResidual(8))]
     for name in ("gp", "dnn", "gpt", "diffusion"):
         path = root / f"{name}.pt"
         if not path.is_file():
@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
         "rows": rows,
         "threads": args.threads,
         "conditions": "dataset test windows" if args.data else "synthetic hover",
-        "machine": machine_info(),
+        "machine": machine_info(args.threads),
         "protocol": __doc__.strip(),
     }
     if args.realtime:

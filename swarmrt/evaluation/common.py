@@ -30,7 +30,15 @@ from typing import Any
 
 import numpy as np
 
-METHODS: dict[str, str] = {"dnmpc": "zero", "gp": "gp", "dnn": "dnn", "gpt": "gpt", "dm": "diffusion"}
+METHODS: dict[str, str] = {
+    "dnmpc": "zero",
+    "hold": "hold",  # reference, not in the paper: the last observed residual held over the horizon
+    "gp": "gp",
+    "dnn": "dnn",
+    "gpt": "gpt",
+    "dm": "diffusion",
+}
+NO_CKPT = ("zero", "hold")
 EVAL_SEED0 = 1000
 
 
@@ -41,8 +49,8 @@ def shipped_ckpt_dir() -> Path:
 def method_tree(method: str, ckpt_dir: Path | None) -> dict[str, Any]:
     """Config overrides that select ``method``'s residual model."""
     model = METHODS[method]
-    if model == "zero":
-        return {"agent": {"residual": "zero"}}
+    if model in NO_CKPT:
+        return {"agent": {"residual": model}}
     return {
         "agent": {"residual": model, "residual_ckpt": str((ckpt_dir or shipped_ckpt_dir()) / f"{model}.pt")}
     }
@@ -53,7 +61,7 @@ def check_methods(methods: Sequence[str], ckpt_dir: Path | None) -> None:
     for m in methods:
         if m not in METHODS:
             raise SystemExit(f"--methods: unknown method {m!r} (choose from {', '.join(METHODS)})")
-        if METHODS[m] == "zero":
+        if METHODS[m] in NO_CKPT:
             continue
         path = Path(method_tree(m, ckpt_dir)["agent"]["residual_ckpt"])
         if not path.is_file():

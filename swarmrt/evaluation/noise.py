@@ -29,6 +29,7 @@ import numpy as np
 from swarmrt.evaluation.common import (
     EVAL_SEED0,
     METHODS,
+    NO_CKPT,
     Case,
     add_common_arguments,
     fmt,
@@ -84,11 +85,13 @@ def train_models(kind: str, methods: list[str], train_s: float, work: Path) -> P
 
     out = work / kind
     out.mkdir(parents=True, exist_ok=True)
+    if all(METHODS[m] in NO_CKPT for m in methods):
+        return out
     cfg = RunConfig.model_validate(base_tree(kind, 0, train_s, 0.0))
     rec = run_inprocess(cfg)
     for m in methods:
         name = METHODS[m]
-        if name == "zero":
+        if name in NO_CKPT:
             continue
         cls = residual_class(name)
         fields = {f.name for f in dataclasses.fields(cls.Config)}

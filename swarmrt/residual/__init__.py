@@ -11,9 +11,17 @@ import importlib
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 
-from swarmrt.residual.base import ResidualForecast, ResidualModel, ZeroResidual
+from swarmrt.residual.base import HoldLastResidual, ResidualForecast, ResidualModel, ZeroResidual
 
-__all__ = ["MODELS", "ResidualForecast", "ResidualModel", "ZeroResidual", "make_residual", "residual_class", "registry"]
+__all__ = [
+    "MODELS",
+    "ResidualForecast",
+    "ResidualModel",
+    "ZeroResidual",
+    "make_residual",
+    "residual_class",
+    "registry",
+]
 
 # registry name -> (module, class); imported only when asked for
 MODELS: dict[str, tuple[str, str]] = {
@@ -59,10 +67,16 @@ def make_residual(name: str, ckpt: str | Path | None = None, horizon: int = 1):
     """
     if name == "zero":
         return ZeroResidual(horizon)
+    if name == "hold":
+        return HoldLastResidual(min(horizon, 8))
     if name not in MODELS:
-        raise ValueError(f"agent.residual: unknown residual model {name!r} (available: zero, {', '.join(MODELS)})")
+        raise ValueError(
+            f"agent.residual: unknown residual model {name!r} (available: zero, {', '.join(MODELS)})"
+        )
     if ckpt is None or str(ckpt) == "":
-        raise ValueError(f"agent.residual is {name!r}, a learned model: set agent.residual_ckpt to its checkpoint")
+        raise ValueError(
+            f"agent.residual is {name!r}, a learned model: set agent.residual_ckpt to its checkpoint"
+        )
     from swarmrt.residual.learned import load_residual
 
     path = Path(ckpt)

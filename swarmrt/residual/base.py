@@ -87,3 +87,18 @@ class ZeroResidual:
         b = np.asarray(plan).shape[0]
         z = np.zeros((b, self.horizon, 3))
         return z, z.copy()
+
+
+class HoldLastResidual:
+    """Reference, not a paper method: the last observed residual Delta_{t-1} held over the horizon (a
+    one-step disturbance observer). Any learned model should beat it to be worth its cost."""
+
+    name = "hold"
+
+    def __init__(self, horizon: int = 8) -> None:
+        self.history, self.horizon = 1, horizon
+
+    def forecast(self, hist: np.ndarray, plan: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        hist, plan = check_condition(hist, plan, self.history, self.horizon)
+        mean = np.repeat(hist[:, -1:, 12:15], self.horizon, axis=1)
+        return mean, np.zeros_like(mean)
