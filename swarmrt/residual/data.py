@@ -1,0 +1,210 @@
+"""Residual training/eval windows from the dataset's control log and from in-process run arrays; force RMSE.
+
+Shapes follow :mod:`swarmrt.residual.base` (all SI, world frame ENU, rows are control ticks ``dt`` apart):
+a window at tick t of one UAV is ``hist`` (H, 15) = rows t-H .. t-1 of (p, v, a, u, Delta), ``plan`` (T, 6) =
+the logged (p, v) of ticks t .. t+T-1, ``target`` (T, 3) = the logged Delta of ticks t .. t+T-1 [N], with
+``a_k = (v_{k+1} - v_k) / dt`` and ``Delta_k = u_k + m_bar g - m_bar a_k`` (:mod:`sim.world`, :mod:`swarmrt.dynamics`).
+
+Windows never cross a UAV boundary, a gap in the tick counter ``k``, or a change of split: the dataset's split
+labels live on the 10 Hz frames, and control tick at time t takes the label of the last frame at or before t
+(frame k covers [t_k, t_{k+1})), so every window sits inside one contiguous train/val/test time block.
+The run-time condition of one agent is built the same way by ``agents.residual_feed.ResidualFeed``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from swarmrt.dataset.io import SPLITS, ControlLog, Dataset
+from swarmrt.residual.base import N_HIST, N_PLAN
+from swarmrt.residual.learned import ResidualWindows
+
+
+def _check_counts(history: int, horizon: int, stride: int) -> None:
+    if int(history) < 0 or int(horizon) < 1 or int(stride) < 1:
+        raise ValueError(f"need history >= 0, horizon >= 1, stride >= 1; got {history}, {horizon}, {stride}")
+
+
+def empty_windows(history: int, horizon: int) -> ResidualWindows:
+    return ResidualWindows(
+        np.zeros((0, history, N_HIST)),
+        np.zeros((0, horizon, N_PLAN)),
+        np.zeros((0, horizon, 3)),
+        np.zeros(0, str),
+    )
+
+
+def concat_windows(parts: list[ResidualWindows], history: int, horizon: int) -> ResidualWindows:
+    """Concatenate along the batch axis (an empty list gives empty windows of the right shapes)."""
+    parts = [p for p in parts if len(p)]
+    if not parts:
+        return empty_windows(history, horizon)
+    return ResidualWindows(
+        *(np.concatenate([getattr(p, f) for p in parts]) for f in ("hist", "plan", "target", "source"))
+    )
+
+
+def windows_from_track(
+    feat: np.ndarray, history: int, horizon: int, stride: int = 1, source: str = ""
+) -> ResidualWindows:
+    """All windows of ONE contiguous track ``feat`` (K, 15) = (p, v, a, u, Delta) per tick: windows at ticks
+    t = H, H + stride, ... with t + T <= K."""
+    _check_counts(history, horizon, stride)
+    feat = np.asarray(feat, dtype=np.float64)
+    if feat.ndim != 2 or feat.shape[1] != N_HIST:
+        raise ValueError(f"track features must be (K, {N_HIST}), got {feat.shape}")
+    H, T = int(history), int(horizon)
+    ts = np.arange(H, feat.shape[0] - T + 1, stride)
+    if not len(ts):
+        return empty_windows(H, T)
+    hist = feat[ts[:, None] + np.arange(-H, 0)[None]] if H else np.zeros((len(ts), 0, N_HIST))
+    fut = feat[ts[:, None] + np.arange(T)[None]]
+    return ResidualWindows(hist, fut[..., :N_PLAN].copy(), fut[..., 12:15].copy(), np.full(len(ts), source))
+
+
+def tick_splits(t: np.ndarray, frame_t: np.ndarray, frame_split: np.ndarray) -> np.ndarray:
+    """Split label (K,) of each control tick time t (K,) [s]: the label of the last frame at or before t."""
+    frame_t = np.asarray(frame_t, dtype=np.float64)
+    idx = np.searchsorted(frame_t, np.asarray(t, dtype=np.float64) + 1e-9, side="right") - 1
+    return np.asarray(frame_split)[np.clip(idx, 0, len(frame_t) - 1)]
+
+
+def windows_from_control_log(
+    log: ControlLog, history: int, horizon: int, stride: int = 1, split: str | None = None, frames=None
+) -> ResidualWindows:
+    """Windows of one scenario's control log. ``split`` keeps only windows inside that split's blocks (needs
+    ``frames``: the scenario's :class:`swarmrt.dataset.io.Frames`, or anything with ``t`` (F,) and ``split``
+    (F,)); with ``frames`` and ``split=None`` all splits are used, still never crossing a change of label."""
+    _check_counts(history, horizon, stride)
+    if split is not None and split not in SPLITS:
+        raise ValueError(f"split must be one of {SPLITS} or None, got {split!r}")
+    if split is not None and frames is None:
+        raise ValueError("windows_from_control_log: split labels live on the frames; pass frames=")
+    labels = tick_splits(log.t, frames.t, frames.split) if frames is not None else np.full(len(log.t), "all")
+    feat = np.concatenate([log.omega, log.u, log.delta], axis=1)
+    parts = []
+    for uav in np.unique(log.uav):
+        rows = np.flatnonzero(log.uav == uav)
+        rows = rows[np.argsort(log.k[rows], kind="stable")]
+        k, lab = log.k[rows], labels[rows]
+        cut = np.flatnonzero((np.diff(k) != 1) | (lab[1:] != lab[:-1])) + 1
+        for seg in np.split(rows, cut):
+            if len(seg) and (split is None or labels[seg[0]] == split):
+                parts.append(windows_from_track(feat[seg], history, horizon, stride, log.scenario))
+    return concat_windows(parts, history, horizon)
+
+
+def windows_from_dataset(
+    path: str | Path,
+    history: int,
+    horizon: int,
+    split: str | None = "train",
+    scenarios: list[str] | None = None,
+    stride: int = 1,
+) -> ResidualWindows:
+    """Windows of a swarmrt dataset folder (all scenarios by default); ``source`` is the scenario name."""
+    ds = Dataset(path)
+    names = scenarios or ds.scenarios
+    parts = [
+        windows_from_control_log(ds.control(s), history, horizon, stride, split, ds.frames(s)) for s in names
+    ]
+    return concat_windows(parts, history, horizon)
+
+
+def dataset_hash(path: str | Path, scenarios: list[str] | None = None) -> str:
+    """The manifest's content SHA-256 (over every file's hash), with ``:scenario,...`` appended for a subset."""
+    ds = Dataset(path, verify=False)
+    h = str(ds.manifest.get("content_sha256"))
+    if scenarios and list(scenarios) != ds.scenarios:
+        h += ":" + ",".join(scenarios)
+    return h
+
+
+def _gravity(g: float | np.ndarray) -> np.ndarray:
+    g = np.asarray(g, dtype=np.float64)
+    return np.array([0.0, 0.0, -float(g)]) if g.ndim == 0 else g.reshape(3)
+
+
+def track_features(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    force: np.ndarray,
+    residual: np.ndarray | None,
+    dt: float,
+    m_bar: float,
+    g: float | np.ndarray,
+) -> np.ndarray:
+    """Per-tick features (K-1, ..., 15) of arrays (K, ..., 3): the last tick is dropped (its a needs v_{K}).
+    ``residual`` None: ``Delta_k = u_k + m_bar g - m_bar a_k``. ``g`` is g0 [m/s^2] (gravity (0, 0, -g0)) or a
+    gravity vector (3,)."""
+    pos, vel, force = (np.asarray(x, dtype=np.float64) for x in (pos, vel, force))
+    if pos.shape != vel.shape or pos.shape != force.shape or pos.shape[-1] != 3 or pos.shape[0] < 2:
+        raise ValueError(
+            f"pos, vel, force must be equal (K >= 2, ..., 3) arrays, got {pos.shape}, {vel.shape}, {force.shape}"
+        )
+    acc = (vel[1:] - vel[:-1]) / float(dt)
+    u = force[:-1]
+    if residual is None:
+        delta = u + float(m_bar) * _gravity(g) - float(m_bar) * acc
+    else:
+        residual = np.asarray(residual, dtype=np.float64)
+        if residual.shape != pos.shape:
+            raise ValueError(f"residual must have the shape of pos {pos.shape}, got {residual.shape}")
+        delta = residual[:-1]
+    return np.concatenate([pos[:-1], vel[:-1], acc, u, delta], axis=-1)
+
+
+def windows_from_arrays(
+    pos: np.ndarray,
+    vel: np.ndarray,
+    force: np.ndarray,
+    residual: np.ndarray | None,
+    dt: float,
+    m_bar: float,
+    g: float | np.ndarray,
+    history: int,
+    horizon: int,
+    stride: int = 1,
+    source: str = "run",
+) -> ResidualWindows:
+    """Windows of an in-process run record: pos, vel (K, M, 3) [m, m/s], force u (K, M, 3) [N] applied over
+    tick k, residual (K, M, 3) [N] the true Delta over tick k (e.g. ``RunRecord.residual``) or None to compute
+    it from u + m_bar g - m_bar a. Ticks 0 .. K-2 are used (a_{K-1} is unknown); windows per UAV, UAV-major."""
+    f = track_features(pos, vel, force, residual, dt, m_bar, g)
+    if f.ndim != 3:
+        raise ValueError(f"windows_from_arrays expects (K, M, 3) arrays, got {np.shape(pos)}")
+    parts = [windows_from_track(f[:, i], history, horizon, stride, source) for i in range(f.shape[1])]
+    return concat_windows(parts, history, horizon)
+
+
+def rmse(pred: np.ndarray, target: np.ndarray) -> dict:
+    """Force-prediction error [N] of pred vs target (B, T, 3): ``rmse`` = sqrt(mean over windows and ticks of
+    ||Delta-hat - Delta||^2) (vector RMSE), ``rmse_axis`` (3,) the per-axis RMSE, ``rmse_step`` (T,) per tick."""
+    e2 = (np.asarray(pred, dtype=np.float64) - np.asarray(target, dtype=np.float64)) ** 2
+    if not e2.size:
+        return {"rmse": float("nan"), "rmse_axis": [float("nan")] * 3, "rmse_step": []}
+    return {
+        "rmse": float(np.sqrt(e2.sum(-1).mean())),
+        "rmse_axis": np.sqrt(e2.mean((0, 1))).tolist(),
+        "rmse_step": np.sqrt(e2.sum(-1).mean(0)).tolist(),
+    }
+
+
+def forecast_windows(model, w: ResidualWindows, batch: int = 4096) -> tuple[np.ndarray, np.ndarray]:
+    """``model.forecast`` over all windows in batches -> mean, std (B, T, 3) [N]."""
+    outs = [model.forecast(w.hist[i : i + batch], w.plan[i : i + batch]) for i in range(0, len(w), batch)]
+    if not outs:
+        z = np.zeros((0, w.plan.shape[1], 3))
+        return z, z.copy()
+    return np.concatenate([o[0] for o in outs]), np.concatenate([o[1] for o in outs])
+
+
+def reference_rmse(w: ResidualWindows) -> dict:
+    """Reference errors [N]: ``zero`` (Delta-hat = 0) and ``hold_last`` (the last observed Delta held over T;
+    needs H >= 1), as :func:`rmse` dicts."""
+    out = {"zero": rmse(np.zeros_like(w.target), w.target)}
+    if w.hist.shape[1]:
+        out["hold_last"] = rmse(np.broadcast_to(w.hist[:, -1:, 12:15], w.target.shape), w.target)
+    return out
