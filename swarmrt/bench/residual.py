@@ -83,9 +83,9 @@ def models(ckpt_dir: Path | None) -> list[tuple[str, object]]:
             continue
         m = make_residual(name, path)
         out.append((JSON_NAMES[name], m))
-        if name == "diffusion" and hasattr(m, "sampler"):
+        if name == "diffusion":
             m2 = make_residual(name, path)
-            m2.sampler = "ddpm"
+            m2.set_sampling(sampler="ddpm")
             out.append(("dm-ddpm", m2))
     return out
 
