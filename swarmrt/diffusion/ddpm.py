@@ -134,8 +134,10 @@ class GaussianDiffusion(nn.Module):
         eta: float = 0.0,
         generator: torch.Generator | None = None,
         x_init: torch.Tensor | None = None,
+        net: nn.Module | None = None,
     ) -> torch.Tensor:
-        """-> (B, S, T, C) samples. cond (B, Dc), local (B, T, Cl), shape (T, C), S = ``samples``; B comes from
+        """-> (B, S, T, C) samples. ``net``: a stand-in for ``self.net`` with the same call signature (e.g. a
+        traced copy for fast inference); the condition is still embedded by ``self.net``. cond (B, Dc), local (B, T, Cl), shape (T, C), S = ``samples``; B comes from
         cond, local, x_init or ``batch``. ``sampler`` "ddpm" (all K steps; ``steps``/``eta`` ignored) or "ddim"
         (``steps`` default K, ``eta``). ``x_init`` (B, S, T, C): the starting noise x_{K-1} (drawn if None)."""
         if sampler not in ("ddpm", "ddim"):
@@ -159,8 +161,10 @@ class GaussianDiffusion(nn.Module):
         )
         kv = torch.empty(N, dtype=torch.long, device=x.device)
 
+        step_net = net or self.net
+
         def x0_eps(x: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
-            return self._x0_eps(self.net(x, kv.fill_(k), local=local, cond_e=cond_e), x, k)
+            return self._x0_eps(step_net(x, kv.fill_(k), local=local, cond_e=cond_e), x, k)
 
         if sampler == "ddpm":
             for k in range(self.K - 1, -1, -1):

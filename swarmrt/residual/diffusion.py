@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -86,6 +87,8 @@ class DiffusionResidual(LearnedResidual):
             cfg.samples,
         )
         self._norm_t: tuple | None = None
+        self.fast = True  # run-time sampling through a traced U-Net
+        self._traced: dict[int, Any] = {}
 
     # -- sampling settings ------------------------------------------------------------------------------------
     def set_sampling(
@@ -119,6 +122,23 @@ class DiffusionResidual(LearnedResidual):
         h, p = self.normalizer.apply(hist, plan[:, :1])
         return np.concatenate([h.reshape(len(h), -1), p[:, 0]], axis=1).astype(np.float32)
 
+    def _traced_net(self, n: int):
+        """The U-Net traced with TorchScript for a step batch of n = B * S rows (cached per n; halves the
+        per-call overhead of the small net on CPU). Same numbers as eager (tested); ``fast = False`` disables."""
+        import torch
+
+        if not self.fast:
+            return None
+        if n not in self._traced:
+            net = self.diff.net
+            e_dim = net.cond_emb[-1].out_features
+            ex = (torch.zeros(n, self.horizon, 3), torch.zeros(n, dtype=torch.long), torch.zeros(n, e_dim))
+            with torch.jit.optimized_execution(True), warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the T padding branch is a constant for a fixed T: intended
+                traced = torch.jit.freeze(torch.jit.trace(_StepNet(net).eval(), ex, check_trace=False))
+            self._traced[n] = _TracedStep(traced)
+        return self._traced[n]
+
     def _sample(self, cond, generator=None):
         """cond (B, Dc) tensor -> normalised samples (B, S, T, 3) tensor."""
         return self.diff.sample(
@@ -129,6 +149,7 @@ class DiffusionResidual(LearnedResidual):
             steps=self.ddim_steps,
             eta=self.eta,
             generator=generator or self.generator,
+            net=self._traced_net(cond.shape[0] * self.samples),
         )
 
     def _forecast(self, hist: np.ndarray, plan: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -152,6 +173,16 @@ class DiffusionResidual(LearnedResidual):
         """Adam on the eps-MSE for ``cfg.steps`` steps; every ``val_every`` steps and at the end the validation
         RMSE [N] of the sample mean (first ``val_max`` windows). Keeps the weights of the best validation RMSE.
         Returns {"train_loss", "val_rmse", "val_rmse_zero", "val_rmse_hold", "best_step", "steps"}."""
+
+        self._traced.clear()
+        fast, self.fast = self.fast, False  # the weights change: no frozen traced copies while fitting
+        try:
+            return self._fit(train, val, progress)
+        finally:
+            self.fast = fast
+            self._traced.clear()
+
+    def _fit(self, train: ResidualWindows, val: ResidualWindows | None, progress: bool) -> dict:
         import copy
 
         import torch
@@ -230,6 +261,7 @@ class DiffusionResidual(LearnedResidual):
         self.diff.net.load_state_dict(state["net"])
         self.diff.eval()
         self._norm_t = None
+        self._traced.clear()  # traced copies hold frozen weights
         self.generator.manual_seed(self.cfg.seed)
 
 
@@ -240,3 +272,33 @@ def config_from_dict(d: dict[str, Any]) -> DiffusionConfig:
     if unknown:
         raise ValueError(f"diffusion residual config: unknown keys {unknown} (known: {sorted(names)})")
     return DiffusionConfig(**d)
+
+
+def _step_module():
+    import torch
+
+    class StepNet(torch.nn.Module):
+        """net(x, k, cond_e) with the embedded condition as a positional input (traceable)."""
+
+        def __init__(self, net) -> None:
+            super().__init__()
+            self.net = net
+
+        def forward(self, x, k, cond_e):
+            return self.net(x, k, cond_e=cond_e)
+
+    return StepNet
+
+
+def _StepNet(net):  # noqa: N802 - a factory standing in for the class (torch is imported lazily)
+    return _step_module()(net)
+
+
+class _TracedStep:
+    """Calls a traced StepNet with the sampler's keyword signature (local must be None)."""
+
+    def __init__(self, traced) -> None:
+        self.traced = traced
+
+    def __call__(self, x, k, local=None, cond_e=None):
+        return self.traced(x, k, cond_e)

@@ -103,3 +103,21 @@ def test_checkpoint_round_trip_and_sampler_switch(fitted, tmp_path):
     assert mean.shape == (3, T, 3) and np.all(np.isfinite(mean))
     with pytest.raises(ValueError):
         m2.set_sampling("euler")
+
+
+def test_traced_sampling_matches_eager():
+    """The run-time traced U-Net gives the eager model's forecasts (same noise), and refits drop the cache."""
+    w = synthetic_windows(n_tracks=1, ticks=120)
+    m = DiffusionResidual(DiffusionConfig(**{**SMALL, "steps": 20, "val_every": 20}))
+    m.fit(w, None, progress=False)
+    for b in (1, 5):
+        m.fast = False
+        m.generator.manual_seed(3)
+        eager = m.forecast(w.hist[:b], w.plan[:b])
+        m.fast = True
+        m.generator.manual_seed(3)
+        fast = m.forecast(w.hist[:b], w.plan[:b])
+        assert np.allclose(eager[0], fast[0], atol=1e-5) and np.allclose(eager[1], fast[1], atol=1e-5)
+    assert m._traced
+    m.fit(w, None, progress=False)
+    assert not m._traced  # traced copies froze the old weights
