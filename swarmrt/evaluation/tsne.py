@@ -7,7 +7,8 @@ the truth are flattened to 3T-vectors, z-scored with the truth's per-feature sta
 together by one scikit-learn ``TSNE`` (perplexity 30, PCA init, random_state 0), so the panels share axes.
 Beside the picture, numbers: the force RMSE [N] over the windows, and the energy distance between the
 estimated and the true 3T-dimensional distributions (0 = the same distribution; a mean-only model that
-collapses the spread scores badly here even with a low RMSE).
+collapses the spread scores badly here even with a low RMSE). For ``dm`` a second panel, ``dm-sample``, shows one
+diffusion sample per window instead of the mean of S: what the generative model draws.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
     methods = [m for m in parse_methods(args.methods) if METHODS.get(m) != "zero"]
     check_methods(methods, args.ckpt_dir)
     models = {
-        m: make_residual(METHODS[m], method_tree(m, args.ckpt_dir)["agent"]["residual_ckpt"]) for m in methods
+        m: make_residual(METHODS[m], method_tree(m, args.ckpt_dir)["agent"].get("residual_ckpt"), horizon=8)
+        for m in methods
     }
     H = max(m.history for m in models.values())
     T = min(m.horizon for m in models.values())
@@ -59,7 +61,12 @@ def run(args: argparse.Namespace) -> int:
     w = w.subset(idx)
     truth = w.target.reshape(len(w), -1)
     est, rows = {}, []
-    for name, model in models.items():
+    runs = [(name, model, None) for name, model in models.items()]
+    if "dm" in models:  # a generative model is also shown as what it generates: one sample per window
+        runs.append(("dm-sample", models["dm"], 1))
+    for name, model, samples in runs:
+        if samples is not None:
+            model.set_sampling(samples=samples)
         mean, _ = model.forecast(w.hist[:, w.hist.shape[1] - model.history :], w.plan[:, : model.horizon])
         mean = mean[:, :T]
         est[name] = mean.reshape(len(w), -1)
