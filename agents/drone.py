@@ -39,6 +39,16 @@ def formation_neighbours(offsets: np.ndarray, me: int, k: int | None) -> list[in
     return order if k is None else order[:k]
 
 
+def warm_up(model, hover_n: float, calls: int = 3) -> None:
+    """A few forecasts on a hover condition before the first tick (tracing, allocator warm-up)."""
+    hist = np.zeros((1, model.history, 15))
+    hist[..., 2], hist[..., 11] = 2.0, hover_n
+    plan = np.zeros((1, model.horizon, 6))
+    plan[..., 2] = 2.0
+    for _ in range(calls):
+        model.forecast(hist, plan)
+
+
 @dataclass
 class TickOutput:
     command: Command
@@ -92,6 +102,9 @@ class DroneAgent:
         if model.horizon > cfg.nmpc.horizon:
             print(f"uav{self.uav}: residual horizon T={model.horizon} > N={cfg.nmpc.horizon}; using the first N",
                   file=sys.stderr)  # fmt: skip
+        if "torch" in sys.modules:  # a learned model: one intra-op thread per agent process, warmed up now
+            sys.modules["torch"].set_num_threads(cfg.agent.torch_threads)
+            warm_up(model, cfg.nmpc.mass * cfg.nmpc.g0)
         return model
 
     # ------------------------------------------------------------------ modes

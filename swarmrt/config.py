@@ -87,6 +87,7 @@ class AgentConfig(_Strict):
     residual_per_uav: dict[int, ResidualChoice] = Field(
         {}, description="per-UAV overrides, e.g. {0: {model: gp, ckpt: gp.pt}}"
     )
+    torch_threads: int = Field(1, ge=1, le=64, description="torch intra-op threads per agent process")
     residual_fallback: bool = Field(
         False, description="if torch or the checkpoint is missing, fly nominal (zero) with a warning"
     )
