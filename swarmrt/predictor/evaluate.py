@@ -3,11 +3,20 @@
 Datasets: ``swarmrt`` (test split, all scenarios), ``swarmrt/<scenario>``; with ``--real ROOT``
 (``../shared/data/real``): ``eth_ucy/<scene>`` (the test split of each leave-one-out scene, 2.5 Hz, 2-D, z = 0)
 and ``eth_ucy/avg`` (unweighted mean over the five scenes), ``uzh_fpv`` (one file of each davis/snapdragon pair,
-the davis one, 10 Hz, single drone). Windows: 8 observed frames, 12 predicted, stride 1 (``stride`` for the
-real sets), scene-level (all agents present in the 20 frames). Methods: the classical baselines (cv, kf,
-kf-ca, ukf) and every ``--ckpt NAME=PATH`` (a learned checkpoint from ``swarmrt train predictor``), each only
-where its training frame rate matches the dataset's. Protocol: deterministic (one prediction per agent).
-``latency_ms``: median wall time of one ``predict`` on 70 agents x 8 frames x 3 (one scene), this CPU.
+the davis one, 10 Hz, single drone, 3-D). Windows: 8 observed frames, 12 predicted, stride 1 (``--stride`` for
+the real sets), scene-level (all agents present in the 20 frames).
+
+Methods: the classical baselines (cv, kf, kf-ca, ukf) and the learned checkpoints: every ``--ckpt NAME=PATH``,
+or without ``--ckpt`` the shipped ones (``swarmrt/predictor/checkpoints/<method>.pt``, trained on our dataset at
+10 Hz, so also applied without retraining to ``uzh_fpv``). ``eth_ucy/<scene>`` additionally gets the per-scene
+checkpoints ``<method>-<scene>.pt`` of ``--eth-ckpt-dir`` (default: the shipped ``checkpoints/eth_ucy``). A
+learned method is evaluated only where its training frame rate matches the dataset's.
+
+Protocol per row: ``deterministic`` (one prediction per agent; multimodal nets: top-scoring mode / latent at
+z = 0) and, for multimodal methods, also ``best-of-S`` (S = ``--samples``, default 20: per agent the minimum
+ADE and, separately, the minimum FDE over S samples). ``params_m``: million parameters; ``gflops``: one forward
+on 70 agents x 8 x 3 counted by ``torch.utils.flop_counter`` (None for the numpy baselines); ``latency_ms``:
+median wall time of that call (one scene, this CPU, torch threads as set by ``--threads``).
 """
 
 from __future__ import annotations
@@ -18,11 +27,21 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmrt.predictor.classical import CLASSICAL, make_classical
-from swarmrt.predictor.metrics import ade_fde
+from swarmrt.predictor.methods import (
+    CKPT_DIR,
+    classical_methods,
+    gflops,
+    load_checkpoint_specs,  # noqa: F401 (re-export; used by swarmrt.bench.predict)
+    n_samples,
+    order_key,
+    scene_specs,
+    shipped_specs,
+)
+from swarmrt.predictor.metrics import per_agent, protocol
 from swarmrt.predictor.windows import Windows, concat_windows, windows_from_dataset
 
 ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
+_CACHE: dict = {}
 
 
 def latency_ms(method, rate_hz: float, agents: int = 70, repeats: int = 30) -> float:
@@ -32,51 +51,69 @@ def latency_ms(method, rate_hz: float, agents: int = 70, repeats: int = 30) -> f
     return measure(method, agents, repeats, rate_hz)["median"]
 
 
-def _row(name: str, method, w: Windows) -> dict:
-    ade, fde = ade_fde(method.predict(w.past, w.mask, w.rate_hz), w.future, w.mask)
-    return {
-        "method": name,
-        "ade_m": ade,
-        "fde_m": fde,
-        "protocol": "deterministic",
-        "params_m": getattr(method, "params_m", 0.0),
-        "gflops": None,
-        "latency_ms": latency_ms(method, w.rate_hz),
-        "windows": len(w),
-        "agents": int(w.n_agents),
-    }
+def _cost(name: str, method, rate_hz: float, samples: int) -> tuple[float, float | None]:
+    """(latency ms, GFLOPs) of one 70-agent scene, cached per method / protocol / rate."""
+    key = (name, id(method), samples, rate_hz)
+    if key not in _CACHE:
+        from swarmrt.bench.predict import measure
+
+        lat = measure(method, 70, 30, rate_hz, samples=samples)["median"]
+        _CACHE[key] = (lat, gflops(method, 70, rate_hz, samples))
+    return _CACHE[key]
 
 
-def load_checkpoint_specs(ckpts: list[str]) -> dict:
-    """``NAME=PATH`` specs -> {NAME: learned predictor}, each with ``params_m`` and its training ``rate``."""
-    out = {}
-    for spec in ckpts:
-        name, sep, path = spec.partition("=")
-        if not sep:
-            raise ValueError(f"--ckpt expects NAME=PATH, got {spec!r}")
-        from swarmrt.predictor.model import load_checkpoint
+def _score(method, w: Windows, samples: int, chunk: int = 64) -> tuple[float, float]:
+    """(ADE, FDE) [m] over present agents, predicting ``chunk`` windows at a time (bounded memory)."""
+    ades, fdes = [], []
+    for i in range(0, len(w), chunk):
+        sl = slice(i, i + chunk)
+        past, mask = w.past[sl], w.mask[sl]
+        if not mask.any():
+            continue
+        if samples > 1:
+            pred = method.predict_samples(past, mask, w.rate_hz, samples)
+        else:
+            pred = method.predict(past, mask, w.rate_hz)
+        a, f = per_agent(pred, w.future[sl], mask)
+        ades.append(a)
+        fdes.append(f)
+    return float(np.concatenate(ades).mean()), float(np.concatenate(fdes).mean())
 
-        model, ckpt = load_checkpoint(path)
-        model.params_m = sum(p.numel() for p in model.parameters()) / 1e6
-        model.rate = float(ckpt.get("rate_hz") or 0.0)
-        out[name] = model
+
+def _rows(name: str, method, w: Windows, samples: int) -> list[dict]:
+    out = []
+    for s in sorted({1, samples if n_samples(method) > 1 else 1}):
+        ade, fde = _score(method, w, s)
+        lat, gf = _cost(name, method, w.rate_hz, s if s > 1 else 0)
+        out.append(
+            {
+                "method": name,
+                "ade_m": ade,
+                "fde_m": fde,
+                "protocol": protocol(s),
+                "params_m": float(getattr(method, "params_m", 0.0) or 0.0),
+                "gflops": gf,
+                "latency_ms": lat,
+                "windows": len(w),
+                "agents": int(w.n_agents),
+            }
+        )
     return out
 
 
-def _methods(ckpts: list[str]) -> dict:
-    return {**{name: make_classical(name) for name in CLASSICAL}, **load_checkpoint_specs(ckpts)}
-
-
-def _evaluate(windows: dict[str, Windows], methods: dict) -> dict:
+def _evaluate(windows: dict[str, Windows], methods: dict, samples: int = 20, scene_methods=None) -> dict:
+    """{dataset: rows}; ``scene_methods(ds_name) -> {name: method}`` adds per-dataset methods (ETH/UCY)."""
     table = {}
     for ds_name, w in windows.items():
+        ms = {**methods, **(scene_methods(ds_name) if scene_methods else {})}
         rows = []
-        for m_name, m in methods.items():
+        for m_name in sorted(ms, key=order_key):
+            m = ms[m_name]
             rate = getattr(m, "rate", None)
             if rate and abs(rate - w.rate_hz) > 1e-3 * rate:
                 continue  # a learned model trained at another frame rate
             if len(w):
-                rows.append(_row(m_name, m, w))
+                rows.extend(_rows(m_name, m, w, samples))
         table[ds_name] = rows
     return table
 
@@ -111,41 +148,89 @@ def collect(data: Path | None, real: Path | None, stride_real: int = 1) -> dict[
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--data", type=Path, default=None, help="our dataset folder (test split)")
     p.add_argument("--real", type=Path, default=None, help="real recordings root, e.g. ../shared/data/real")
-    p.add_argument("--ckpt", action="append", default=[], metavar="NAME=PATH", help="learned predictor(s)")
+    p.add_argument(
+        "--ckpt",
+        action="append",
+        default=[],
+        metavar="NAME=PATH",
+        help="learned predictor(s); default: the shipped swarmrt/predictor/checkpoints/*.pt",
+    )
+    p.add_argument(
+        "--eth-ckpt-dir",
+        type=Path,
+        default=CKPT_DIR / "eth_ucy",
+        help="folder of per-scene ETH/UCY checkpoints <method>-<scene>.pt (default: the shipped ones)",
+    )
+    p.add_argument("--classical-only", action="store_true", help="no learned checkpoints")
+    p.add_argument("--samples", type=int, default=20, help="S for the best-of-S rows of multimodal methods")
     p.add_argument("--stride", type=int, default=1, help="window stride on the real sets")
+    p.add_argument("--threads", type=int, default=2, help="torch intra-op threads (default 2)")
     p.add_argument("--json", type=Path, default=None, help="write Table I as JSON")
+
+
+def _average(table: dict) -> list[dict]:
+    eth = [table[f"eth_ucy/{s}"] for s in ETH_SCENES if f"eth_ucy/{s}" in table]
+    avg = []
+    keys = {(r["method"], r["protocol"]) for rows in eth for r in rows}
+    for m, prot in sorted(keys, key=lambda k: (order_key(k[0]), k[1] != "deterministic", k[1])):
+        rs = [r for rows in eth for r in rows if (r["method"], r["protocol"]) == (m, prot)]
+        if len(rs) == len(eth):
+            avg.append(
+                {
+                    **rs[0],
+                    "ade_m": float(np.mean([r["ade_m"] for r in rs])),
+                    "fde_m": float(np.mean([r["fde_m"] for r in rs])),
+                    "windows": None,
+                    "agents": None,
+                }
+            )
+    return avg
+
+
+def _print(table: dict) -> None:
+    for ds, rows in table.items():
+        print(f"\n{ds}")
+        print(
+            f"  {'method':<14} {'protocol':<13} {'params (M)':>10} {'GFLOPs':>8} {'latency (ms)':>12} "
+            f"{'ADE':>7} {'FDE':>7}"
+        )
+        for r in rows:
+            gf = "-" if r["gflops"] is None else f"{r['gflops']:.4f}"
+            print(
+                f"  {r['method']:<14} {r['protocol']:<13} {r['params_m']:>10.3f} {gf:>8} "
+                f"{r['latency_ms']:>12.2f} {r['ade_m']:>7.3f} {r['fde_m']:>7.3f}"
+            )
+    print("\n(metres; latency/GFLOPs: one scene of 70 agents x 8 x 3 on this CPU)")
 
 
 def run(args: argparse.Namespace) -> int:
     if args.data is None and args.real is None:
         print("swarmrt eval prediction: give --data and/or --real", file=sys.stderr)
         return 2
-    table = _evaluate(collect(args.data, args.real, args.stride), _methods(args.ckpt))
-    eth = [table[f"eth_ucy/{s}"] for s in ETH_SCENES if f"eth_ucy/{s}" in table]
-    if eth:
-        avg = []
-        for m in {r["method"] for rows in eth for r in rows}:
-            rs = [r for rows in eth for r in rows if r["method"] == m]
-            if len(rs) == len(eth):
-                avg.append(
-                    {
-                        **rs[0],
-                        "ade_m": float(np.mean([r["ade_m"] for r in rs])),
-                        "fde_m": float(np.mean([r["fde_m"] for r in rs])),
-                        "windows": None,
-                        "agents": None,
-                    }
-                )
-        table["eth_ucy/avg"] = sorted(avg, key=lambda r: r["method"])
-    for ds, rows in table.items():
-        print(f"\n{ds}")
-        print(f"  {'method':<12} {'params (M)':>10} {'latency 70x8x3 (ms)':>20} {'ADE':>7} {'FDE':>7}")
-        for r in rows:
-            print(
-                f"  {r['method']:<12} {r['params_m']:>10.3f} {r['latency_ms']:>20.2f} {r['ade_m']:>7.3f} "
-                f"{r['fde_m']:>7.3f}"
-            )
-    print("\n(metres; deterministic, one prediction per agent; GFLOPs not measured)")
+    methods = classical_methods()
+    scene_methods = None
+    if not args.classical_only:
+        try:
+            import torch
+        except ImportError:
+            print("swarmrt eval prediction: torch not installed, classical baselines only", file=sys.stderr)
+        else:
+            torch.set_num_threads(args.threads)
+            methods.update(load_checkpoint_specs(args.ckpt or shipped_specs()))
+            cache: dict = {}
+
+            def scene_methods(ds_name: str) -> dict:
+                scene = ds_name.split("/", 1)[1] if ds_name.startswith("eth_ucy/") else None
+                if scene is None:
+                    return {}
+                if scene not in cache:
+                    cache[scene] = load_checkpoint_specs(scene_specs(args.eth_ckpt_dir, scene))
+                return cache[scene]
+
+    table = _evaluate(collect(args.data, args.real, args.stride), methods, args.samples, scene_methods)
+    if any(k.startswith("eth_ucy/") for k in table):
+        table["eth_ucy/avg"] = _average(table)
+    _print(table)
     if args.json:
         from swarmrt.fileio import atomic_write_json
 

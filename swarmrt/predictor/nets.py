@@ -11,8 +11,12 @@ All networks see *normalised agent-centric* inputs and emit *normalised relative
   (B, A, 4, 3) key points (future steps 3, 6, 9, 12) in the same units, or ``None`` for nets without a
   key-point head.
 
+Outputs are in *net units*: ``model.LearnedPredictor`` adds them, times ``res_scale``, to the coarse prior
+(constant-velocity extrapolation, or zero), see its docstring.
+
 Every net has ``forward(rel, vel, last, mask) -> (traj, kp)``. Learned baselines (``LSTMSeq2Seq``, ``TCN``)
-are per-agent (no interaction) and use the same interface. Transformer/CVAE/GAN baselines are not built.
+are per-agent (no interaction) and use the same interface; the multimodal Transformer/CVAE/GAN baselines live in
+``nets_gen`` and add ``sample(..., n, generator) -> (B, A, n, F, 3)`` and their own training ``loss``.
 """
 
 from __future__ import annotations
@@ -170,11 +174,20 @@ class TCN(nn.Module):
         return y.reshape(B, A, self.pred, 3), None
 
 
-MODEL_NAMES = ("decoupled", "coupled", "lstm", "tcn")
+MODEL_NAMES = ("decoupled", "coupled", "lstm", "tcn", "transformer", "cvae", "gan")
+# names in tables (paper Table I): the decoupled net is "ours", the coupled-head ablation "lbebm-coupled"
+METHOD_NAMES = {"decoupled": "ours", "coupled": "lbebm-coupled"}
 
 
-def build_net(name: str, obs: int = 8, pred: int = 12, width: int = 64, key_width: int = 32) -> nn.Module:
-    """Factory over ``MODEL_NAMES``; ValueError on an unknown name."""
+def build_net(
+    name: str, obs: int = 8, pred: int = 12, width: int = 64, key_width: int = 32, cfg=None
+) -> nn.Module:
+    """Factory over ``MODEL_NAMES``; ValueError on an unknown name. ``cfg`` (a ``PredictorConfig``) gives the
+    multimodal nets their sample count / latent size."""
+    if name in ("transformer", "cvae", "gan"):
+        from swarmrt.predictor.nets_gen import build_gen
+
+        return build_gen(name, obs, pred, width, cfg)
     if name in ("decoupled", "coupled"):
         return KeypointNet(name, obs, pred, width, key_width)
     if name == "lstm":

@@ -3,9 +3,12 @@
 ``train(windows_train, windows_val, cfg) -> (model, history)``. Windows: any object with ``past`` (N, A, 8, 3),
 ``future`` (N, A, 12, 3) [m], ``mask`` (N, A) bool and ``rate_hz`` (``swarmrt.predictor.windows.Windows``).
 
-Loss (normalised units, see ``model``), over present agents and finite future frames only:
+Loss (metres / ``loss_unit``, see ``model``), over present agents and finite future frames only:
 ``ADE-L2 = mean_{agents, frames} ||T̂ - T||_2`` on the 12 frames plus ``kp_weight * mean ||q̂ - T[3,6,9,12]||_2``
 on the key points (for nets without a key-point head q̂ is T̂ at those steps, i.e. those frames weigh more).
+Multimodal nets (``nets_gen``) bring their own ``loss`` (winner-takes-all, CVAE ELBO, GAN variety +
+adversarial); the GAN's discriminator takes one step with its own Adam (same lr) after each generator step.
+Each batch is cropped to its largest present-agent count (the windows are packed, present agents first).
 Optimiser: Adam(lr) with MultiStepLR(``lr_milestones``, ``lr_gamma``) stepped per epoch (paper: 5e-4, halved
 after epoch 5); ``batch`` windows per step. The returned model holds the weights of the epoch with the best
 validation ADE (the last epoch without validation windows).
@@ -17,8 +20,9 @@ last 12 (new future) -- the scene played backwards, valid for kinematics without
 
 Deterministic for a given ``cfg.seed`` (torch and numpy seeded, ``torch.set_num_threads(cfg.num_threads)``).
 
-CLI: ``python -m swarmrt.predictor.train --data DIR --out CKPT [--model decoupled|coupled|lstm|tcn]
-[--epochs N] [--scenarios U1 L1 ...]``.
+CLI (``swarmrt train predictor``): ``--data DIR`` (our dataset: train split, val for the best epoch) or
+``--eth-ucy ROOT --scene eth|hotel|univ|zara1|zara2`` (leave-one-out: that scene folder's train split, val for
+the best epoch, 2.5 Hz, z = 0), ``--out CKPT [--model NAME] [--epochs N] [--config FILE.yaml|json] [--set k=v]``.
 """
 
 from __future__ import annotations
@@ -73,35 +77,48 @@ def augment(past: np.ndarray, future: np.ndarray, cfg: PredictorConfig, rng: np.
 def masked_loss(
     model: LearnedPredictor, past: torch.Tensor, future: torch.Tensor, mask: torch.Tensor, kp_weight: float
 ):
-    """-> (loss, ADE-L2 term, key-point term), all scalar tensors in normalised units."""
+    """-> (loss, ADE-L2 term, key-point term), scalar tensors in metres / loss unit (key-point term 0 for nets
+    with their own loss)."""
+    valid = (mask[:, :, None] & torch.isfinite(future).all(-1)).float()  # (B, A, F)
+    w = model.loss_weights
+    net = model.net
+    if hasattr(net, "loss"):
+        rel, vel, last_n, _ = model.features(past, mask)
+        loss, ade = net.loss(rel, vel, last_n, mask, model.net_target(past, future, mask), valid, w)
+        return loss, ade, torch.zeros(())
     traj, kp = model(past, mask)
     target = (torch.nan_to_num(future) - torch.nan_to_num(past[:, :, -1:, :])) / model.scale
-    valid = (mask[:, :, None] & torch.isfinite(future).all(-1)).float()  # (B, A, F)
-    d = torch.sqrt(((traj - target) ** 2).sum(-1) + 1e-12)
+    unit = model.scale / model.res_scale * w  # normalised -> metres / loss unit, per axis
+    d = torch.sqrt((((traj - target) * unit) ** 2).sum(-1) + 1e-12)
     ade = (d * valid).sum() / valid.sum().clamp(min=1)
     idx = model.kp_index
     vk = valid.index_select(2, idx)
-    dk = torch.sqrt(((kp - target.index_select(2, idx)) ** 2).sum(-1) + 1e-12)
+    dk = torch.sqrt((((kp - target.index_select(2, idx)) * unit) ** 2).sum(-1) + 1e-12)
     kpl = (dk * vk).sum() / vk.sum().clamp(min=1)
     return ade + kp_weight * kpl, ade, kpl
 
 
+def _d_loss(model: LearnedPredictor, past, future, mask):
+    valid = (mask[:, :, None] & torch.isfinite(future).all(-1)).float()
+    rel, vel, last_n, _ = model.features(past, mask)
+    return model.net.d_loss(rel, vel, last_n, mask, model.net_target(past, future, mask), valid)
+
+
 def evaluate(model: LearnedPredictor, past, future, mask, batch: int = 1024) -> dict[str, float]:
-    """ADE/FDE [m] over present agents (finite future frames) -> {"ade", "fde"}."""
-    model.eval()
-    dsum, dn, fsum, fn = 0.0, 0, 0.0, 0
-    with torch.inference_mode():
-        for i in range(0, len(past), batch):
-            p, f = torch.as_tensor(past[i : i + batch]), torch.as_tensor(future[i : i + batch])
-            m = torch.as_tensor(mask[i : i + batch])
-            pred = model.to_world(model(p, m)[0], torch.nan_to_num(p))
-            d = torch.linalg.norm(pred - f, dim=-1)  # (b, A, F)
-            ok = m[:, :, None] & torch.isfinite(d)
-            dsum += float(d[ok].sum())
-            dn += int(ok.sum())
-            fsum += float(d[..., -1][ok[..., -1]].sum())
-            fn += int(ok[..., -1].sum())
-    return {"ade": dsum / max(dn, 1), "fde": fsum / max(fn, 1)}
+    """Deterministic ADE/FDE [m] over present agents (finite future frames) -> {"ade", "fde"}."""
+    past, future, mask = np.asarray(past), np.asarray(future), np.asarray(mask, bool)
+    pred = model.predict(past, mask, None)
+    d = np.linalg.norm(pred - future, axis=-1)  # (B, A, F)
+    ok = mask[:, :, None] & np.isfinite(d)
+    return {
+        "ade": float(d[ok].sum() / max(ok.sum(), 1)),
+        "fde": float(d[..., -1][ok[..., -1]].sum() / max(ok[..., -1].sum(), 1)),
+    }
+
+
+def _crop(mask: np.ndarray) -> int:
+    cols = np.flatnonzero(mask.any(0))
+    return int(cols[-1]) + 1 if cols.size else 1
 
 
 def train(windows_train, windows_val, cfg: PredictorConfig, progress: bool = True):
@@ -117,8 +134,11 @@ def train(windows_train, windows_val, cfg: PredictorConfig, progress: bool = Tru
     val = _arrays(windows_val) if windows_val is not None and len(windows_val.past) else None
     model = LearnedPredictor(cfg, rate_hz=getattr(windows_train, "rate_hz", None))
     model.fit_scale(past, future, mask)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
+    disc = getattr(model.net, "disc", None)
+    d_ids = {id(p) for p in disc.parameters()} if disc is not None else set()
+    opt = torch.optim.Adam([p for p in model.parameters() if id(p) not in d_ids], lr=cfg.lr)
     sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(cfg.lr_milestones), gamma=cfg.lr_gamma)
+    d_opt = torch.optim.Adam(disc.parameters(), lr=cfg.lr) if disc is not None else None
     history, best, best_state = [], float("inf"), None
     bar = tqdm(range(cfg.epochs), disable=not progress, desc=f"train {cfg.model}")
     for epoch in bar:
@@ -127,13 +147,17 @@ def train(windows_train, windows_val, cfg: PredictorConfig, progress: bool = Tru
         tot, n = 0.0, 0
         for i in range(0, len(order), cfg.batch):
             j = order[i : i + cfg.batch]
-            p, f = augment(past[j], future[j], cfg, rng)
-            loss, _, _ = masked_loss(
-                model, torch.as_tensor(p), torch.as_tensor(f), torch.as_tensor(mask[j]), cfg.kp_weight
-            )
+            a = _crop(mask[j])
+            p, f = augment(past[j, :a], future[j, :a], cfg, rng)
+            p, f, m = torch.as_tensor(p), torch.as_tensor(f), torch.as_tensor(mask[j, :a])
+            loss, _, _ = masked_loss(model, p, f, m, cfg.kp_weight)
             opt.zero_grad()
             loss.backward()
             opt.step()
+            if d_opt is not None:
+                d_opt.zero_grad()
+                _d_loss(model, p, f, m).backward()
+                d_opt.step()
             tot += float(loss.detach()) * len(j)
             n += len(j)
         rec = {"epoch": epoch + 1, "loss": tot / max(n, 1), "lr": opt.param_groups[0]["lr"]}
@@ -164,31 +188,98 @@ def data_hash(*ws) -> str:
     return h.hexdigest()[:16]
 
 
+def _load_config_file(path: Path) -> dict:
+    import json
+
+    text = path.read_text()
+    if path.suffix in (".yaml", ".yml"):
+        import yaml
+
+        d = yaml.safe_load(text) or {}
+    else:
+        d = json.loads(text)
+    if not isinstance(d, dict):
+        raise ValueError(f"{path}: expected a mapping of PredictorConfig keys")
+    return d
+
+
+def _parse_set(items: list[str]) -> dict:
+    import yaml
+
+    out = {}
+    for it in items:
+        k, sep, v = it.partition("=")
+        if not sep:
+            raise ValueError(f"--set expects key=value, got {it!r}")
+        out[k.strip()] = yaml.safe_load(v)
+    return out
+
+
+def build_config(a: argparse.Namespace) -> PredictorConfig:
+    """Config file < explicit flags < --set overrides; ValueError naming an unknown key."""
+    d = _load_config_file(a.config) if a.config else {}
+    for key, val in (
+        ("model", a.model),
+        ("epochs", a.epochs),
+        ("width", a.width),
+        ("seed", a.seed),
+        ("num_threads", a.threads),
+        ("prior", a.prior),
+    ):
+        if val is not None:
+            d[key] = val
+    if a.time_reverse:
+        d["aug_time_reverse"] = True
+    d.update(_parse_set(a.set))
+    return PredictorConfig.from_dict(d)
+
+
+def load_training_windows(a: argparse.Namespace):
+    """-> (train windows, val windows) for --data or --eth-ucy/--scene."""
+    if a.eth_ucy is not None:
+        from swarmrt.predictor.windows import windows_from_eth_ucy
+
+        if not a.scene:
+            raise ValueError("--eth-ucy needs --scene (eth, hotel, univ, zara1, zara2)")
+        return (
+            windows_from_eth_ucy(a.eth_ucy, a.scene, "train"),
+            windows_from_eth_ucy(a.eth_ucy, a.scene, "val"),
+        )
+    from swarmrt.predictor.windows import windows_from_dataset  # lazy: not needed by train()
+
+    return (
+        windows_from_dataset(a.data, a.scenarios, "train"),
+        windows_from_dataset(a.data, a.scenarios, "val"),
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="swarmrt train predictor", description=__doc__.splitlines()[0])
-    ap.add_argument("--data", required=True, type=Path, help="dataset directory")
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--data", type=Path, help="our dataset directory")
+    src.add_argument("--eth-ucy", type=Path, help="ETH/UCY leave-one-out root (../shared/data/real/eth_ucy)")
+    ap.add_argument("--scene", default=None, help="ETH/UCY held-out scene (with --eth-ucy)")
     ap.add_argument("--out", required=True, type=Path, help="checkpoint path to write")
-    ap.add_argument("--model", default="decoupled", choices=MODEL_NAMES)
-    ap.add_argument("--epochs", type=int, default=100)
+    ap.add_argument("--config", type=Path, default=None, help="YAML/JSON file of PredictorConfig keys")
+    ap.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="PredictorConfig override"
+    )
+    ap.add_argument("--model", default=None, choices=MODEL_NAMES)
+    ap.add_argument("--epochs", type=int, default=None)
     ap.add_argument("--scenarios", nargs="*", default=None, help="scenario names (default: all)")
-    ap.add_argument("--width", type=int, default=64)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--width", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=None)
+    ap.add_argument("--threads", type=int, default=None)
+    ap.add_argument("--prior", choices=("cv", "none"), default=None, help="coarse prior (default cv)")
     ap.add_argument("--time-reverse", action="store_true", help="enable time-reversal augmentation")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
-    from swarmrt.predictor.windows import windows_from_dataset  # lazy: not needed by train()
-
-    wt = windows_from_dataset(a.data, a.scenarios, "train")
-    wv = windows_from_dataset(a.data, a.scenarios, "val")
-    cfg = PredictorConfig(
-        model=a.model,
-        epochs=a.epochs,
-        width=a.width,
-        seed=a.seed,
-        num_threads=a.threads,
-        aug_time_reverse=a.time_reverse,
-    )
+    try:
+        cfg = build_config(a)
+        wt, wv = load_training_windows(a)
+    except ValueError as e:
+        print(f"swarmrt train predictor: {e}", file=sys.stderr)
+        return 2
     model, hist = train(wt, wv, cfg, progress=not a.quiet)
     metrics = {k: hist[-1][k] for k in ("val_ade", "val_fde") if hist and k in hist[-1]}
     if hist and "val_ade" in hist[0]:

@@ -47,7 +47,7 @@ def tiny(model="decoupled", **kw):
     return PredictorConfig(**base)
 
 
-@pytest.mark.parametrize("name", ["decoupled", "coupled", "lstm", "tcn"])
+@pytest.mark.parametrize("name", ["decoupled", "coupled", "lstm", "tcn", "transformer", "cvae", "gan"])
 def test_output_shapes(name):
     w = make_windows(5)
     m = LearnedPredictor(tiny(name), rate_hz=RATE)
@@ -138,14 +138,14 @@ def test_checkpoint_errors(tmp_path):
     torch.save({**ck, "format_version": 99}, tmp_path / "v.pt")
     with pytest.raises(ValueError, match="format 99"):
         load_checkpoint(tmp_path / "v.pt")
-    torch.save({**ck, "model_name": "gan"}, tmp_path / "u.pt")
-    with pytest.raises(ValueError, match="unknown model 'gan'"):
+    torch.save({**ck, "model_name": "nope"}, tmp_path / "u.pt")
+    with pytest.raises(ValueError, match="unknown model 'nope'"):
         load_checkpoint(tmp_path / "u.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(ValueError, match="not a readable"):
         load_checkpoint(tmp_path / "junk.pt")
     with pytest.raises(ValueError, match="unknown"):
-        PredictorConfig(model="transformer")
+        PredictorConfig(model="nope")
 
 
 def test_bad_inputs():

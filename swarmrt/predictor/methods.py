@@ -1,0 +1,136 @@
+"""Predictor registry for evaluation and benchmarks: classical baselines, learned checkpoints, refiners, FLOPs.
+
+Every method exposes ``predict(past (B, A, 8, 3) [m], mask (B, A), rate_hz) -> (B, A, 12, 3) [m]`` plus
+``params_m`` (million parameters, 0 for classical) and ``rate`` (training frame rate [Hz], 0/None = any).
+Multimodal ones also ``predict_samples(past, mask, rate_hz, S) -> (B, A, S, 12, 3)`` and ``samples`` (S > 1).
+
+Checkpoints: ``load_checkpoint_specs(["NAME=PATH", ...])`` dispatches on the checkpoint dict's ``kind``:
+``"refiner"`` -> ``swarmrt.predictor.refine.load_refiner(path)`` (diffusion refinement of the coarse forecast;
+same interface), anything else -> ``model.load_checkpoint``. Shipped checkpoints live in ``CKPT_DIR``
+(``swarmrt/predictor/checkpoints/``): ``<method>.pt`` (trained on our dataset, 10 Hz) and
+``eth_ucy/<method>-<scene>.pt`` (leave-one-out ETH/UCY, 2.5 Hz); ``shipped_specs()`` lists the former.
+
+This module imports torch only inside the functions that need it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+CKPT_DIR = Path(__file__).parent / "checkpoints"
+# Table I order (paper names, lower case); checkpoints named otherwise are appended in name order
+TABLE_ORDER = (
+    "cv",
+    "kf",
+    "kf-ca",
+    "ukf",
+    "tcn",
+    "lstm",
+    "transformer",
+    "cvae",
+    "gan",
+    "lbebm-coupled",
+    "ours",
+    "ours-ddpm",
+    "ours-ddim",
+)
+
+
+def order_key(name: str) -> tuple[int, str]:
+    return (TABLE_ORDER.index(name) if name in TABLE_ORDER else len(TABLE_ORDER), name)
+
+
+def classical_methods() -> dict:
+    from swarmrt.predictor.classical import CLASSICAL, make_classical
+
+    return {name: make_classical(name) for name in CLASSICAL}
+
+
+def shipped_specs(folder: Path = CKPT_DIR) -> list[str]:
+    """``NAME=PATH`` for every ``folder/*.pt`` (NAME = file stem), Table I order."""
+    paths = (
+        sorted(Path(folder).glob("*.pt"), key=lambda p: order_key(p.stem)) if Path(folder).is_dir() else []
+    )
+    return [f"{p.stem}={p}" for p in paths]
+
+
+def scene_specs(folder: Path, scene: str) -> list[str]:
+    """``NAME=PATH`` for ``folder/<NAME>-<scene>.pt`` (per-scene ETH/UCY checkpoints)."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    suffix = f"-{scene}"
+    out = [(p.stem[: -len(suffix)], p) for p in folder.glob(f"*{suffix}.pt")]
+    return [f"{n}={p}" for n, p in sorted(out, key=lambda x: order_key(x[0]))]
+
+
+def load_one(path) -> object:
+    """One checkpoint -> predictor object with ``params_m`` and ``rate`` (dispatch on ``kind``)."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"predictor checkpoint not found: {path}")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - torch raises many types for a corrupt file
+        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from e
+    if isinstance(ckpt, dict) and ckpt.get("kind") == "refiner":
+        from swarmrt.predictor.refine import load_refiner
+
+        return load_refiner(path)
+    from swarmrt.predictor.model import load_checkpoint
+
+    model, ck = load_checkpoint(path)
+    model.params_m = sum(p.numel() for p in model.parameters()) / 1e6
+    model.rate = float(ck.get("rate_hz") or 0.0)
+    model.samples = model.cfg.samples if model.multimodal else 1
+    return model
+
+
+def load_checkpoint_specs(ckpts: list[str]) -> dict:
+    """``NAME=PATH`` specs -> {NAME: predictor}, each with ``params_m`` and its training ``rate``."""
+    out = {}
+    for spec in ckpts:
+        name, sep, path = spec.partition("=")
+        if not sep or not name:
+            raise ValueError(f"--ckpt expects NAME=PATH, got {spec!r}")
+        out[name] = load_one(path)
+    return out
+
+
+def n_samples(method) -> int:
+    """S > 1 for methods evaluated best-of-S (``predict_samples`` and ``samples`` > 1), else 1."""
+    s = int(getattr(method, "samples", 1) or 1)
+    return s if s > 1 and hasattr(method, "predict_samples") else 1
+
+
+def gflops(method, agents: int = 70, rate_hz: float = 10.0, samples: int = 0) -> float | None:
+    """GFLOPs of one ``predict`` (or ``predict_samples`` with ``samples``) on 1 scene x ``agents`` x 8 x 3,
+    counted by ``torch.utils.flop_counter.FlopCounterMode`` (matmuls/convs/attention; elementwise ops are not
+    counted). None for numpy-only methods, or a method's own ``gflops`` attribute when it has one."""
+    own = getattr(method, "gflops", None)
+    if own is not None and not callable(own):
+        return float(own)
+    if not getattr(method, "params_m", 0):
+        return None
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    rng = np.random.default_rng(0)
+    past = np.cumsum(rng.normal(size=(1, agents, 8, 3)) * 0.1, axis=2)
+    mask = np.ones((1, agents), dtype=bool)
+    rate = getattr(method, "rate", None) or rate_hz
+    fast = torch.backends.mha.get_fastpath_enabled()
+    torch.backends.mha.set_fastpath_enabled(False)  # the fused fast path is invisible to the counter
+    try:
+        with FlopCounterMode(display=False) as fc:
+            if samples:
+                method.predict_samples(past, mask, rate, samples)
+            else:
+                method.predict(past, mask, rate)
+    finally:
+        torch.backends.mha.set_fastpath_enabled(fast)
+    return fc.get_total_flops() / 1e9
