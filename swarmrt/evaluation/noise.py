@@ -43,9 +43,9 @@ from swarmrt.evaluation.common import (
 KINDS = ("gaussian", "cauchy")
 QUICK = {  # training budgets for 10 s of data (fields absent from a model's Config are ignored)
     "gp": {},
-    "dnn": {"epochs": 200, "steps": 2000},
-    "gpt": {"epochs": 100, "steps": 1500},
-    "diffusion": {"steps": 3000, "batch": 128},
+    "dnn": {"epochs": 300},
+    "gpt": {"epochs": 150},
+    "diffusion": {"steps": 1500, "batch": 128, "val_every": 1500},
 }
 
 

@@ -97,7 +97,16 @@ def load_checkpoint_specs(ckpts: list[str]) -> dict:
         name, sep, path = spec.partition("=")
         if not sep or not name:
             raise ValueError(f"--ckpt expects NAME=PATH, got {spec!r}")
-        out[name] = load_one(path)
+        m = load_one(path)
+        if getattr(m, "kind", None) == "refiner" or type(m).__name__ == "Refiner":
+            # one refiner checkpoint gives both Table I rows: ours-ddim and ours-ddpm (same weights)
+            from swarmrt.predictor.refine import load_refiner
+
+            for sampler in ("ddim", "ddpm"):
+                r = load_refiner(path, sampler=sampler)
+                out[r.name] = r
+            continue
+        out[name] = m
     return out
 
 
