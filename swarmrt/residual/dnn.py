@@ -16,8 +16,6 @@ Training: MSE in normalised units over every (window, row) pair, Adam(``lr``), `
 
 from __future__ import annotations
 
-import copy
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -94,16 +92,13 @@ class DNNResidual(LearnedResidual):
 
     def fit(self, train: ResidualWindows, val: ResidualWindows | None = None, progress: bool = True) -> dict:
         import torch
-        from tqdm import tqdm
 
-        from swarmrt.residual.data import forecast_windows, rmse
+        from swarmrt.residual.fitloop import fit_minibatch
 
         if not len(train):
             raise ValueError("dnn: no training windows")
         torch.manual_seed(self.cfg.seed)
         torch.set_num_threads(self.cfg.num_threads)
-        rng = np.random.default_rng(self.cfg.seed)
-        wall = time.perf_counter()
         self.normalizer = Normalizer.fit(train)
         z = train.plan[..., 2]
         self.z_mean, self.z_std = float(z.mean()), float(max(z.std(), 1e-6))
@@ -113,38 +108,18 @@ class DNNResidual(LearnedResidual):
         opt = torch.optim.Adam(self.net.parameters(), lr=self.cfg.lr, weight_decay=self.cfg.weight_decay)
         per_epoch = max(1, int(np.ceil(len(x) / self.cfg.batch)))
         steps = min(self.cfg.max_steps, self.cfg.epochs * per_epoch)
-        best, best_state, curve = np.inf, None, []
-        bar = tqdm(total=steps, desc="dnn", unit="step", disable=not progress)
-        step = 0
-        while step < steps:
-            perm = torch.from_numpy(rng.permutation(len(x)))
-            self.net.train()
-            for i in range(0, len(x), self.cfg.batch):
-                idx = perm[i : i + self.cfg.batch]
-                loss = torch.mean((self.net(x[idx]) - y[idx]) ** 2)
-                opt.zero_grad()
-                loss.backward()
-                opt.step()
-                step += 1
-                bar.update(1)
-                if step >= steps:
-                    break
-            score = (
-                rmse(forecast_windows(self, val)[0], val.target)["rmse"]
-                if val is not None and len(val)
-                else -step
-            )
-            curve.append(score)
-            bar.set_postfix(loss=f"{loss.item():.4f}", val_rmse=f"{score:.4f}")
-            if score < best:
-                best, best_state = score, copy.deepcopy(self.net.state_dict())
-        bar.close()
-        if best_state is not None:
-            self.net.load_state_dict(best_state)
-        metrics: dict = {"steps": step, "fit_s": time.perf_counter() - wall, "val_curve": curve}
-        if val is not None and len(val):
-            metrics["val"] = rmse(forecast_windows(self, val)[0], val.target)
-        return metrics
+        return fit_minibatch(
+            self,
+            lambda idx: torch.mean((self.net(x[idx]) - y[idx]) ** 2),
+            len(x),
+            opt,
+            steps,
+            self.cfg.batch,
+            per_epoch,  # validate once per epoch
+            val,
+            progress,
+            self.cfg.seed,
+        )
 
     def _forecast(self, hist: np.ndarray, plan: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.net is None:

@@ -22,8 +22,6 @@ Linear(d_model -> 3); generation caches keys/values (exact for causal attention)
 
 from __future__ import annotations
 
-import copy
-import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -148,16 +146,13 @@ class GPTResidual(LearnedResidual):
 
     def fit(self, train: ResidualWindows, val: ResidualWindows | None = None, progress: bool = True) -> dict:
         import torch
-        from tqdm import tqdm
 
-        from swarmrt.residual.data import forecast_windows, rmse
+        from swarmrt.residual.fitloop import fit_minibatch
 
         if not len(train):
             raise ValueError("gpt: no training windows")
         torch.manual_seed(self.cfg.seed)
         torch.set_num_threads(self.cfg.num_threads)
-        rng = np.random.default_rng(self.cfg.seed)
-        wall = time.perf_counter()
         self.normalizer = Normalizer.fit(train)
         x = torch.from_numpy(self.tokens(train.hist, train.plan))
         y = torch.from_numpy(self.normalizer.target_to(train.target).astype(np.float32))
@@ -165,41 +160,19 @@ class GPTResidual(LearnedResidual):
         opt = torch.optim.AdamW(self.net.parameters(), lr=self.cfg.lr, weight_decay=self.cfg.weight_decay)
         per_epoch = max(1, int(np.ceil(len(x) / self.cfg.batch)))
         steps = min(self.cfg.max_steps, self.cfg.epochs * per_epoch)
-        eval_every = min(per_epoch, max(1, steps // 10))
-        best, best_state, curve, step = np.inf, None, [], 0
-        bar = tqdm(total=steps, desc="gpt", unit="step", disable=not progress)
-        while step < steps:
-            perm = torch.from_numpy(rng.permutation(len(x)))
-            for i in range(0, len(x), self.cfg.batch):
-                self.net.train()
-                idx = perm[i : i + self.cfg.batch]
-                loss = torch.mean((self.net(x[idx], self.horizon) - y[idx]) ** 2)
-                opt.zero_grad()
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(self.net.parameters(), 1.0)
-                opt.step()
-                step += 1
-                bar.update(1)
-                if step % eval_every == 0 or step >= steps:
-                    score = (
-                        rmse(forecast_windows(self, val)[0], val.target)["rmse"]
-                        if val is not None and len(val)
-                        else -step
-                    )
-                    curve.append(score)
-                    bar.set_postfix(loss=f"{loss.item():.4f}", val_rmse=f"{score:.4f}")
-                    if score < best:
-                        best, best_state = score, copy.deepcopy(self.net.state_dict())
-                if step >= steps:
-                    break
-        bar.close()
-        if best_state is not None:
-            self.net.load_state_dict(best_state)
-        self.net.eval()
-        metrics: dict = {"steps": step, "fit_s": time.perf_counter() - wall, "val_curve": curve}
-        if val is not None and len(val):
-            metrics["val"] = rmse(forecast_windows(self, val)[0], val.target)
-        return metrics
+        return fit_minibatch(
+            self,
+            lambda idx: torch.mean((self.net(x[idx], self.horizon) - y[idx]) ** 2),
+            len(x),
+            opt,
+            steps,
+            self.cfg.batch,
+            min(per_epoch, max(1, steps // 10)),
+            val,
+            progress,
+            self.cfg.seed,
+            clip_grad=1.0,
+        )
 
     def _forecast(self, hist: np.ndarray, plan: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self.net is None:

@@ -22,7 +22,9 @@ class Recorder:
         self.calls.append((hist.copy(), plan.copy()))
         if self.fail:
             raise RuntimeError("boom")
-        return np.full((hist.shape[0], self.horizon, 3), self.value), np.full((hist.shape[0], self.horizon, 3), 0.1)
+        return np.full((hist.shape[0], self.horizon, 3), self.value), np.full(
+            (hist.shape[0], self.horizon, 3), 0.1
+        )
 
 
 def fly(feed, ticks, dt=0.05, a=(0.2, 0.0, -0.1), u=(0.5, 0.0, 9.0), start=0):
