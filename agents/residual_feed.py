@@ -59,7 +59,7 @@ class ResidualFeed:
         if len(self._states) < self.H + 1 or any(m not in self._u for m in range(k - self.H, k)):
             return None
         xs = np.array([s for _, s in self._states])  # (H+1, 6): ticks k-H .. k
-        us = np.array([self._u[m] for m in range(k - self.H, k)])  # (H, 3)
+        us = np.array([self._u[m] for m in range(k - self.H, k)]).reshape(self.H, 3)  # (H, 3)
         acc = np.diff(xs[:, 3:], axis=0) / self.dt  # (H, 3)
         delta = us + self.mass * self.gravity - self.mass * acc
         hist = np.concatenate([xs[:-1], acc, us, delta], axis=1)[None]
@@ -77,19 +77,21 @@ class ResidualFeed:
         """(delta (T, 3), std (T, 3)) [N] for the NMPC, or (None, None) for zero."""
         if not self.active:
             return None, None
-        cond = self.condition(k, t, p, v, prev)
-        if cond is None:
-            return None, None
-        tic = time.perf_counter()
+        tic = None
         try:
+            cond = self.condition(k, t, p, v, prev)
+            if cond is None:
+                return None, None
+            tic = time.perf_counter()
             mean, std = self.model.forecast(*cond)
             mean, std = np.asarray(mean)[0, : self.T], np.asarray(std)[0, : self.T]
             if mean.shape != (self.T, 3) or not (np.isfinite(mean).all() and np.isfinite(std).all()):
                 raise ValueError(f"forecast has shape {mean.shape} or is not finite")
-        except Exception as exc:  # noqa: BLE001 - any model failure falls back to the nominal model
+        except Exception as exc:  # noqa: BLE001 - any failure (condition or model) falls back to nominal
             self.failures += 1
             self.last_error = f"{type(exc).__name__}: {exc}"[:200]
             return None, None
         finally:
-            self.ms.append(1e3 * (time.perf_counter() - tic))
+            if tic is not None:
+                self.ms.append(1e3 * (time.perf_counter() - tic))
         return mean, std

@@ -96,3 +96,14 @@ def test_zero_model_is_inactive_and_horizon_capped_by_n():
     feed = ResidualFeed(m, dt=0.05, mass=1.0, gravity=G, nmpc_horizon=4)
     mean, _ = fly(feed, 3)
     assert mean.shape == (4, 3)
+
+
+def test_history_free_model_gets_an_empty_history():
+    """A per-state model (H = 0, like the GP) is conditioned from the first tick on."""
+    m = Recorder(history=0, horizon=4)
+    feed = ResidualFeed(m, dt=0.05, mass=1.0, gravity=G, nmpc_horizon=16)
+    mean, _ = fly(feed, 1)
+    assert mean is not None and feed.failures == 0
+    hist, plan = m.calls[-1]
+    assert hist.shape == (1, 0, 15) and plan.shape == (1, 4, 6)
+    assert len(feed.ms) == 1
