@@ -104,6 +104,12 @@ class DroneAgent:
                   file=sys.stderr)  # fmt: skip
         if "torch" in sys.modules:  # a learned model: one intra-op thread per agent process, warmed up now
             sys.modules["torch"].set_num_threads(cfg.agent.torch_threads)
+            try:  # numpy's BLAS too: idle BLAS workers spinning beside torch doubled the diffusion call
+                from threadpoolctl import threadpool_limits
+
+                threadpool_limits(cfg.agent.torch_threads)
+            except ImportError:
+                pass
             warm_up(model, cfg.nmpc.mass * cfg.nmpc.g0)
         return model
 

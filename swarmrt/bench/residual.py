@@ -3,7 +3,7 @@
 Protocol. Every model whose checkpoint is in ``--ckpt-dir`` (default: the shipped
 ``swarmrt/residual/checkpoints``), as the agent calls it: ``forecast(hist (B, H, 15), plan (B, T, 6))`` with
 B = 1 and B = ``--agents`` (default 70), torch in eval + inference mode with ``--threads`` intra-op threads
-(default 1, what each agent process uses). Conditions are real windows of the dataset's test split with
+(default 1, what each agent process uses; numpy's BLAS is limited to the same with threadpoolctl). Conditions are real windows of the dataset's test split with
 ``--data DIR`` or, without it, a hover history with small seeded noise. ``--repeats`` timed calls after 5
 warm-up calls; median and p90 of ``perf_counter`` per call. The diffusion model is timed with its default
 sampler (DDIM; row ``dm``) and again with the DDPM sampler (row ``dm-ddpm``).
@@ -124,11 +124,19 @@ def run(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(args.threads)
     rows = []
+    try:  # numpy's BLAS (the GP) gets the same thread budget, or its idle workers spin against torch
+        from threadpoolctl import threadpool_limits
+
+        limits = threadpool_limits(args.threads)
+    except ImportError:
+        limits = None
     for name, model in models(args.ckpt_dir):
         for b in (1, args.agents):
             lat = measure(model, b, args.repeats, args.data)
             rows.append({"method": name, "agents": b, "latency_ms": lat})
             print(f"  {name:<8} agents={b:<3} median {lat['median']:7.3f} ms   p90 {lat['p90']:7.3f} ms")
+    if limits is not None:
+        limits.unregister()
     out = {
         "benchmark": "residual",
         "rows": rows,
