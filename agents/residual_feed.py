@@ -22,6 +22,7 @@ from collections import deque
 import numpy as np
 
 from swarmrt.residual.base import N_HIST, ResidualModel
+from swarmrt.residual.data import track_features
 
 
 class ResidualFeed:
@@ -59,10 +60,13 @@ class ResidualFeed:
         if len(self._states) < self.H + 1 or any(m not in self._u for m in range(k - self.H, k)):
             return None
         xs = np.array([s for _, s in self._states])  # (H+1, 6): ticks k-H .. k
-        us = np.array([self._u[m] for m in range(k - self.H, k)]).reshape(self.H, 3)  # (H, 3)
-        acc = np.diff(xs[:, 3:], axis=0) / self.dt  # (H, 3)
-        delta = us + self.mass * self.gravity - self.mass * acc
-        hist = np.concatenate([xs[:-1], acc, us, delta], axis=1)[None]
+        us = np.array([self._u[m] for m in range(k - self.H, k)] + [np.zeros(3)])  # (H+1, 3), last unused
+        # the training windows' own feature function, so run time and training agree by construction
+        hist = (
+            track_features(xs[:, :3], xs[:, 3:], us, None, self.dt, self.mass, self.gravity)[None]
+            if self.H
+            else np.zeros((1, 0, N_HIST))
+        )
         assert hist.shape == (1, self.H, N_HIST)
         plan = np.repeat(x[None, None], self.model.horizon, axis=1)
         if prev is not None and abs(prev.t0 - (t - self.dt)) < 1e-6 and prev.x_plan.shape[0] > 2:
