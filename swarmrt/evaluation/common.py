@@ -211,3 +211,20 @@ def write_json(path: Path | None, payload: dict[str, Any]) -> None:
 
     atomic_write_json(path, payload)
     print(f"wrote {path}")
+
+
+def grouped_bars(ax, rows: list[dict], group_key, metric: str, group_label=str) -> None:
+    """Bars of ``metric`` mean ± std per method, grouped by ``group_key(row)`` (first-seen order)."""
+    import numpy as np
+
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    groups = list(dict.fromkeys(group_key(r) for r in rows))
+    w = 0.8 / len(methods)
+    for i, m in enumerate(methods):
+        sel = [next(r for r in rows if r["method"] == m and group_key(r) == g) for g in groups]
+        x = np.arange(len(groups)) + (i - (len(methods) - 1) / 2) * w
+        ax.bar(
+            x, [r[metric]["mean"] for r in sel], w, yerr=[r[metric]["std"] for r in sel], label=m, capsize=2
+        )
+    ax.set_xticks(np.arange(len(groups)), [group_label(g) for g in groups])
+    ax.grid(axis="y", alpha=0.3)

@@ -19,6 +19,7 @@ from swarmrt.evaluation.common import (
     check_methods,
     fmt,
     group,
+    grouped_bars,
     method_tree,
     parse_methods,
     png_path,
@@ -48,28 +49,19 @@ def plot(rows: list[dict], path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     from swarmrt.plots import save_figure
 
-    methods = list(dict.fromkeys(r["method"] for r in rows))
-    scen = list(dict.fromkeys(r["scenario"] for r in rows))
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    w = 0.8 / len(methods)
     for ax, key, label in zip(
         axes,
         ("force_err_n", "tracking_err_m"),
         ("force prediction error [N]", "tracking error [m]"),
         strict=True,
     ):
-        for i, m in enumerate(methods):
-            sel = [next(r for r in rows if r["method"] == m and r["scenario"] == s) for s in scen]
-            x = np.arange(len(scen)) + (i - (len(methods) - 1) / 2) * w
-            ax.bar(x, [r[key]["mean"] for r in sel], w, yerr=[r[key]["std"] for r in sel], label=m, capsize=2)
-        ax.set_xticks(np.arange(len(scen)), scen)
+        grouped_bars(ax, rows, lambda r: r["scenario"], key)
         ax.set_ylabel(label)
-        ax.grid(axis="y", alpha=0.3)
-    axes[0].legend()
+    axes[1].legend(fontsize=8)
     fig.suptitle("swarmrt eval control (Table III): mean ± std over trials")
     fig.tight_layout()
     save_figure(fig, path)

@@ -20,6 +20,7 @@ from swarmrt.evaluation.common import (
     check_methods,
     fmt,
     group,
+    grouped_bars,
     method_tree,
     parse_methods,
     png_path,
@@ -54,24 +55,18 @@ def plot(rows: list[dict], path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     from swarmrt.plots import save_figure
 
-    methods = list(dict.fromkeys(r["method"] for r in rows))
-    settings = list(dict.fromkeys((r["d_ref_m"], r["v_mps"]) for r in rows))
     fig, ax = plt.subplots(figsize=(8, 4))
-    w = 0.8 / len(methods)
-    for i, m in enumerate(methods):
-        sel = [
-            next(r for r in rows if r["method"] == m and (r["d_ref_m"], r["v_mps"]) == s) for s in settings
-        ]
-        x = np.arange(len(settings)) + (i - (len(methods) - 1) / 2) * w
-        ax.bar(x, [r["formation_rmse_m"]["mean"] for r in sel], w,
-               yerr=[r["formation_rmse_m"]["std"] for r in sel], label=m, capsize=2)  # fmt: skip
-    ax.set_xticks(np.arange(len(settings)), [f"d={d:g} m\nv={v:g} m/s" for d, v in settings])
+    grouped_bars(
+        ax,
+        rows,
+        lambda r: (r["d_ref_m"], r["v_mps"]),
+        "formation_rmse_m",
+        lambda g: f"d={g[0]:g} m\nv={g[1]:g} m/s",
+    )
     ax.set_ylabel("formation RMSE [m]")
-    ax.grid(axis="y", alpha=0.3)
     ax.legend()
     ax.set_title("swarmrt eval formation (Table IV): mean ± std over trials")
     fig.tight_layout()
