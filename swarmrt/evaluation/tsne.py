@@ -2,7 +2,8 @@
 
 Protocol. Windows of the dataset's test split (``--data``, all scenarios, :func:`swarmrt.residual.data.
 windows_from_dataset` with each model's H and T; the true Delta_{t..t+T-1} is the simulator's). ``--points``
-windows are drawn at random (seed 0), the same ones for every method; each method's forecast mean (T, 3) and
+windows are drawn at random, the same ones for every method (``--seeds`` subsets, seeds 0..K-1, give the mean ±
+std of the numbers; the figure shows subset 0); each method's forecast mean (T, 3) and
 the truth are flattened to 3T-vectors, z-scored with the truth's per-feature statistics, and all embedded
 together by one scikit-learn ``TSNE`` (perplexity 30, PCA init, random_state 0), so the panels share axes.
 Beside the picture, numbers: the force RMSE [N] over the windows, and the energy distance between the
@@ -19,7 +20,16 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmrt.evaluation.common import METHODS, check_methods, method_tree, parse_methods, png_path, write_json
+from swarmrt.evaluation.common import (
+    METHODS,
+    check_methods,
+    fmt,
+    mean_std,
+    method_tree,
+    parse_methods,
+    png_path,
+    write_json,
+)
 
 
 def energy_distance(x: np.ndarray, y: np.ndarray) -> float:
@@ -36,6 +46,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--methods", default="gp,dnn,gpt,dm", help="comma list (default gp,dnn,gpt,dm)")
     p.add_argument("--ckpt-dir", type=Path, default=None, help="folder with <model>.pt (default: shipped)")
     p.add_argument("--points", type=int, default=500, help="windows per method (default 500)")
+    p.add_argument("--seeds", type=int, default=10, help="random window subsets for mean ± std (default 10)")
     p.add_argument("--json", type=Path, default=None, help="write the numbers (and the embedding) as JSON")
     p.add_argument("--png", type=Path, default=None, help="figure path (default: next to --json)")
 
@@ -44,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
     from sklearn.manifold import TSNE
 
     from swarmrt.residual import make_residual
-    from swarmrt.residual.data import rmse, windows_from_dataset
+    from swarmrt.residual.data import windows_from_dataset
 
     methods = [m for m in parse_methods(args.methods) if METHODS.get(m) != "zero"]
     check_methods(methods, args.ckpt_dir)
@@ -57,39 +68,64 @@ def run(args: argparse.Namespace) -> int:
     w = windows_from_dataset(args.data, H, T, split="test")
     if not len(w):
         raise SystemExit(f"{args.data}: no test windows")
-    idx = np.sort(np.random.default_rng(0).choice(len(w), min(args.points, len(w)), replace=False))
-    w = w.subset(idx)
-    truth = w.target.reshape(len(w), -1)
-    est, rows = {}, []
     runs = [(name, model, None) for name, model in models.items()]
     if "dm" in models:  # a generative model is also shown as what it generates: one sample per window
         runs.append(("dm-sample", models["dm"], 1))
-    for name, model, samples in runs:
-        if samples is not None:
-            model.set_sampling(samples=samples)
-        mean, _ = model.forecast(w.hist[:, w.hist.shape[1] - model.history :], w.plan[:, : model.horizon])
-        mean = mean[:, :T]
-        est[name] = mean.reshape(len(w), -1)
-        rows.append({"method": name, "force_rmse_n": rmse(mean, w.target)["rmse"]})
-    mu, sd = truth.mean(0), truth.std(0) + 1e-9
-    z = {"true": (truth - mu) / sd, **{k: (v - mu) / sd for k, v in est.items()}}
-    for r in rows:
-        r["energy_distance"] = energy_distance(z[r["method"]], z["true"])
-    print(f"t-SNE of {len(w)} test windows x {T} ticks", file=sys.stderr)
+    trials = [_score(runs, w, T, args.points, seed) for seed in range(args.seeds)]
+    rows = [
+        {
+            "method": name,
+            "force_rmse_n": mean_std([t[0][name]["force_rmse_n"] for t in trials]),
+            "energy_distance": mean_std([t[0][name]["energy_distance"] for t in trials]),
+        }
+        for name, _, _ in runs
+    ]
+    z = trials[0][1]  # the figure: the seed-0 subset
+    n = len(z["true"])
+    print(f"t-SNE of {n} test windows x {T} ticks", file=sys.stderr)
     emb = TSNE(n_components=2, perplexity=30, init="pca", random_state=0).fit_transform(
         np.vstack(list(z.values()))
     )
     parts = dict(zip(z, np.split(emb, len(z)), strict=True))
-    print(f"\n  {'method':<6} {'force RMSE [N]':>15} {'energy distance to true':>24}")
+    print(f"\n  ({args.seeds} random subsets of {n} windows; mean ± std)")
+    print(f"  {'method':<10} {'force RMSE [N]':>18} {'energy distance to true':>24}")
     for r in rows:
-        print(f"  {r['method']:<6} {r['force_rmse_n']:>15.4f} {r['energy_distance']:>24.4f}")
+        print(f"  {r['method']:<10} {fmt(r['force_rmse_n']):>18} {fmt(r['energy_distance']):>24}")
     png = png_path(args, "eval_tsne.png")
     if png is not None:
         plot(parts, png)
         print(f"wrote {png}")
-    write_json(args.json, {"rows": rows, "windows": len(w), "horizon": T,
+    write_json(args.json, {"rows": rows, "windows": n, "seeds": args.seeds, "horizon": T,
                            "embedding": {k: v.tolist() for k, v in parts.items()}, "protocol": __doc__.strip()})  # fmt: skip
     return 0
+
+
+def _score(runs, w, T: int, points: int, seed: int) -> tuple[dict, dict]:
+    """One random subset of ``points`` windows: per method force RMSE and energy distance, and the z-scored
+    3T-vectors ({"true": (n, 3T), method: (n, 3T)})."""
+    from swarmrt.residual.data import rmse
+
+    idx = np.sort(np.random.default_rng(seed).choice(len(w), min(points, len(w)), replace=False))
+    w = w.subset(idx)
+    truth = w.target.reshape(len(w), -1)
+    mu, sd = truth.mean(0), truth.std(0) + 1e-9
+    z, scores = {"true": (truth - mu) / sd}, {}
+    for name, model, samples in runs:
+        before = model.samples if samples is not None else None
+        if samples is not None:
+            model.set_sampling(samples=samples)
+        try:
+            mean, _ = model.forecast(w.hist[:, w.hist.shape[1] - model.history :], w.plan[:, : model.horizon])
+        finally:
+            if before is not None:
+                model.set_sampling(samples=before)
+        mean = mean[:, :T]
+        z[name] = (mean.reshape(len(w), -1) - mu) / sd
+        scores[name] = {
+            "force_rmse_n": rmse(mean, w.target)["rmse"],
+            "energy_distance": energy_distance(z[name], z["true"]),
+        }
+    return scores, z
 
 
 def plot(parts: dict[str, np.ndarray], path) -> None:

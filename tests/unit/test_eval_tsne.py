@@ -24,7 +24,7 @@ def test_energy_distance_separates_distributions():
 def test_eval_tsne_rows_and_embedding(tmp_path):
     generate(tmp_path / "ds", seed=5, scenarios=["L1-Indoor"], jobs=1, max_frames=200)
     out = tmp_path / "tsne.json"
-    rc = main(["eval", "tsne", "--data", str(tmp_path / "ds"), "--methods", "hold,gp,dm", "--points", "60",
+    rc = main(["eval", "tsne", "--data", str(tmp_path / "ds"), "--methods", "hold,gp,dm", "--points", "60", "--seeds", "2",
                "--json", str(out)])  # fmt: skip
     assert rc == 0 and out.with_suffix(".png").is_file()
     res = json.loads(out.read_text())
@@ -32,4 +32,5 @@ def test_eval_tsne_rows_and_embedding(tmp_path):
     n = res["windows"]
     assert set(res["embedding"]) == {"true", "hold", "gp", "dm", "dm-sample"}
     assert all(np.asarray(v).shape == (n, 2) for v in res["embedding"].values())
-    assert all(r["force_rmse_n"] > 0 and r["energy_distance"] > -1e-6 for r in res["rows"])
+    assert all(r["force_rmse_n"]["mean"] > 0 and r["energy_distance"]["n"] == 2 for r in res["rows"])
+    assert all(r["energy_distance"]["mean"] > -1e-6 for r in res["rows"])
