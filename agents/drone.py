@@ -74,7 +74,14 @@ class DroneAgent:
         self.predictor = make_predictor(cfg.agent.predictor)
         self.residual = self._load_residual(cfg)
         params = PointMassParams(mass=cfg.nmpc.mass, g0=cfg.nmpc.g0)
-        self.feed = ResidualFeed(self.residual, cfg.nmpc.dt, params.mass, params.gravity, cfg.nmpc.horizon)
+        self.feed = ResidualFeed(
+            self.residual,
+            cfg.nmpc.dt,
+            params.mass,
+            params.gravity,
+            cfg.nmpc.horizon,
+            cfg.agent.residual_max_n,
+        )
         self.deadline_ms = cfg.agent.deadline_ms or 1e3 * cfg.nmpc.dt
         self.src = f"uav{uav}"
         self.mode = "fly"

@@ -185,6 +185,7 @@ class AgentProcess:
             residual_ms_median=_q(a.feed.ms, 50),
             residual_ms_p99=_q(a.feed.ms, 99),
             residual_failures=a.feed.failures,
+            residual_rejected=a.feed.rejected,
         )
 
 

@@ -11,7 +11,10 @@ previous NMPC result, then ``applied(k, u)`` with the force it commands. The con
 
 Until H consecutive ticks are known (start-up, or after a gap in k such as a dropped state), the forecast is
 None (zero residual). A model exception or a non-finite forecast is counted in ``failures`` and also gives
-None: a residual model can never stop the controller. ``ms`` holds the wall time of every model call.
+None: a residual model can never stop the controller. A forecast with any ``|Delta-hat_k| > max_n`` [N]
+(``agent.residual_max_n``) is counted in ``rejected`` and flown as zero: a model far outside its training data
+(or feeding on its own compensation through u_{t-1}) must not push the UAV away. ``ms`` holds the wall time
+of every model call.
 """
 
 from __future__ import annotations
@@ -26,7 +29,15 @@ from swarmrt.residual.data import track_features
 
 
 class ResidualFeed:
-    def __init__(self, model: ResidualModel, dt: float, mass: float, gravity: np.ndarray, nmpc_horizon: int):
+    def __init__(
+        self,
+        model: ResidualModel,
+        dt: float,
+        mass: float,
+        gravity: np.ndarray,
+        nmpc_horizon: int,
+        max_n: float | None = None,
+    ):
         self.model = model
         self.dt, self.mass = float(dt), float(mass)
         self.gravity = np.asarray(gravity, dtype=float).reshape(3)
@@ -35,6 +46,8 @@ class ResidualFeed:
         self._states: deque[tuple[int, np.ndarray]] = deque(maxlen=self.H + 1)  # (k, [p, v]) measured
         self._u: dict[int, np.ndarray] = {}
         self.failures = 0
+        self.max_n = max_n
+        self.rejected = 0  # forecasts above max_n [N], flown as zero
         self.last_error = ""
         self.ms: list[float] = []
 
@@ -91,6 +104,9 @@ class ResidualFeed:
             mean, std = np.asarray(mean)[0, : self.T], np.asarray(std)[0, : self.T]
             if mean.shape != (self.T, 3) or not (np.isfinite(mean).all() and np.isfinite(std).all()):
                 raise ValueError(f"forecast has shape {mean.shape} or is not finite")
+            if self.max_n is not None and float(np.max(np.linalg.norm(mean, axis=1))) > self.max_n:
+                self.rejected += 1  # implausible: a model outside its data must not push the UAV away
+                return None, None
         except Exception as exc:  # noqa: BLE001 - any failure (condition or model) falls back to nominal
             self.failures += 1
             self.last_error = f"{type(exc).__name__}: {exc}"[:200]

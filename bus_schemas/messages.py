@@ -228,6 +228,7 @@ class AgentReport(Message):
     residual_ms_median: OptMs = None
     residual_ms_p99: OptMs = None
     residual_failures: Count = 0
+    residual_rejected: Count = 0
 
 
 ALL_MESSAGES: tuple[type[Message], ...] = (

@@ -88,6 +88,9 @@ class AgentConfig(_Strict):
         {}, description="per-UAV overrides, e.g. {0: {model: gp, ckpt: gp.pt}}"
     )
     torch_threads: int = Field(1, ge=1, le=64, description="torch intra-op threads per agent process")
+    residual_max_n: float | None = Field(
+        6.0, gt=0, description="a forecast with any |Delta-hat_k| above this [N] is rejected (zero that tick)"
+    )
     residual_fallback: bool = Field(
         False, description="if torch or the checkpoint is missing, fly nominal (zero) with a warning"
     )

@@ -67,6 +67,7 @@ def assemble(
                     "p99": getattr(r, "residual_ms_p99", None),
                 },
                 "failures": getattr(r, "residual_failures", 0),
+                "rejected": getattr(r, "residual_rejected", 0),
             },
             "peak_rss_mb": r.peak_rss_mb,
         }

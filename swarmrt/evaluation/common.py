@@ -111,6 +111,7 @@ def run_case(case: Case) -> dict[str, Any]:
         "min_separation_m": float(np.min(pair_distances(rec.pos)[0])),
         "fallback_ticks": int(np.sum(rec.status != "ok")),
         "residual_failures": int(sum(a.feed.failures for a in rec.agents)),
+        "residual_rejected": int(sum(a.feed.rejected for a in rec.agents)),
         "solve_ms_median": float(np.median(solve)),
         "solve_ms_p90": float(np.percentile(solve, 90)),
         "residual_ms_median": float(np.median(np.concatenate([a.feed.ms for a in rec.agents])))

@@ -107,3 +107,12 @@ def test_history_free_model_gets_an_empty_history():
     hist, plan = m.calls[-1]
     assert hist.shape == (1, 0, 15) and plan.shape == (1, 4, 6)
     assert len(feed.ms) == 1
+
+
+def test_implausible_forecast_is_rejected_and_counted():
+    m = Recorder(value=5.0)  # |(5, 5, 5)| = 8.7 N per tick
+    feed = ResidualFeed(m, dt=0.05, mass=1.0, gravity=G, nmpc_horizon=16, max_n=6.0)
+    assert fly(feed, 6) == (None, None)
+    assert feed.rejected == 3 and feed.failures == 0
+    feed = ResidualFeed(Recorder(value=3.0), dt=0.05, mass=1.0, gravity=G, nmpc_horizon=16, max_n=6.0)
+    assert fly(feed, 6)[0] is not None and feed.rejected == 0  # 5.2 N passes
