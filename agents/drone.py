@@ -15,6 +15,7 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass
+from importlib import resources
 
 import numpy as np
 
@@ -71,7 +72,10 @@ class DroneAgent:
         nmpc_cfg = cfg.nmpc.model_copy(update={"max_neighbours": len(self.neighbours)})
         self.ctrl = NmpcController(nmpc_cfg)
         self.inbox = PlanInbox(uav, self.neighbours, links or LinkTable(cfg.links, cfg.seed), cfg.nmpc.dt)
-        self.predictor = make_predictor(cfg.agent.predictor)
+        pred_ckpt = cfg.agent.predictor_ckpt
+        if cfg.agent.predictor == "learned" and pred_ckpt is None:
+            pred_ckpt = str(resources.files("swarmrt.predictor").joinpath("checkpoints", "ours.pt"))
+        self.predictor = make_predictor(cfg.agent.predictor, pred_ckpt)
         self.residual = self._load_residual(cfg)
         params = PointMassParams(mass=cfg.nmpc.mass, g0=cfg.nmpc.g0)
         self.feed = ResidualFeed(

@@ -20,7 +20,9 @@ from swarmrt.neighbours import NeighbourInput
 from swarmrt.trajectory import Trajectory4D
 
 KIND = "PlanBroadcast"
-HISTORY = 8
+HISTORY = (
+    24  # plans' first samples kept per neighbour: >= 0.8 s at 20 Hz for the learned predictor's 8 frames
+)
 MAX_EXTRAPOLATION_S = 1.0  # a silent neighbour's predicted position stops moving 1 s after its last plan
 
 

@@ -76,7 +76,13 @@ class ResidualChoice(_Strict):
 
 
 class AgentConfig(_Strict):
-    predictor: Literal["cv"] = Field("cv", description="neighbour predictor (cv: constant velocity)")
+    predictor: Literal["cv", "learned"] = Field(
+        "cv", description="neighbour predictor: cv (constant velocity) or learned (agent.predictor_ckpt)"
+    )
+    predictor_ckpt: str | None = Field(
+        None,
+        description="learned predictor checkpoint (None: the shipped swarmrt/predictor/checkpoints/ours.pt)",
+    )
     residual: ResidualName = Field(
         "zero",
         description="residual model Delta-hat: zero (nominal DNMPC), gp, dnn, gpt, diffusion (DM-NMPC)",

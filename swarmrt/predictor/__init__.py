@@ -24,7 +24,16 @@ class ConstantVelocityPredictor:
         return p_hist[-1] + np.outer(t_query - t_hist[-1], v)
 
 
-def make_predictor(name: str):
+def make_predictor(name: str, ckpt: str | None = None):
+    """``"cv"`` or ``"learned"`` (a trained checkpoint from ``swarmrt train predictor``; imports torch)."""
     if name == "cv":
         return ConstantVelocityPredictor()
-    raise ValueError(f"agent.predictor: unknown predictor {name!r} (available: cv)")
+    if name == "learned":
+        if not ckpt:
+            raise ValueError(
+                "agent.predictor is 'learned': set agent.predictor_ckpt to a predictor checkpoint"
+            )
+        from swarmrt.predictor.neighbour import LearnedNeighbourPredictor
+
+        return LearnedNeighbourPredictor(ckpt)
+    raise ValueError(f"agent.predictor: unknown predictor {name!r} (available: cv, learned)")
