@@ -15,7 +15,6 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass
-from importlib import resources
 
 import numpy as np
 
@@ -28,6 +27,7 @@ from swarmrt.dynamics import PointMassParams
 from swarmrt.linkemu import LinkTable
 from swarmrt.nmpc import NmpcController, NmpcResult
 from swarmrt.predictor import make_predictor
+from swarmrt.predictor.methods import CKPT_DIR
 from swarmrt.residual import ZeroResidual, make_residual
 
 LAND_SPEED = 0.5  # [m/s]
@@ -74,7 +74,7 @@ class DroneAgent:
         self.inbox = PlanInbox(uav, self.neighbours, links or LinkTable(cfg.links, cfg.seed), cfg.nmpc.dt)
         pred_ckpt = cfg.agent.predictor_ckpt
         if cfg.agent.predictor == "learned" and pred_ckpt is None:
-            pred_ckpt = str(resources.files("swarmrt.predictor").joinpath("checkpoints", "ours.pt"))
+            pred_ckpt = str(CKPT_DIR / "ours.pt")  # the shipped one
         self.predictor = make_predictor(cfg.agent.predictor, pred_ckpt)
         self.residual = self._load_residual(cfg)
         params = PointMassParams(mass=cfg.nmpc.mass, g0=cfg.nmpc.g0)

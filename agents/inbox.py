@@ -20,9 +20,8 @@ from swarmrt.neighbours import NeighbourInput
 from swarmrt.trajectory import Trajectory4D
 
 KIND = "PlanBroadcast"
-HISTORY = (
-    24  # plans' first samples kept per neighbour: >= 0.8 s at 20 Hz for the learned predictor's 8 frames
-)
+# plans' first samples kept per neighbour: >= 0.8 s at 20 Hz for the learned predictor's 8 frames at 10 Hz
+HISTORY = 24
 MAX_EXTRAPOLATION_S = 1.0  # a silent neighbour's predicted position stops moving 1 s after its last plan
 
 

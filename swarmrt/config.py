@@ -19,6 +19,7 @@ from sim.disturbances import DisturbanceConfig
 from sim.scenarios import SCENARIOS, Scenario, make_scenario
 from swarmrt.linkemu import LinkConfig
 from swarmrt.nmpc.config import NmpcConfig
+from swarmrt.residual import NO_CHECKPOINT, shipped_checkpoint
 
 
 class ConfigError(ValueError):
@@ -137,9 +138,8 @@ class RunConfig(_Strict):
         choice = self.agent.residual_per_uav.get(uav) or ResidualChoice(
             model=self.agent.residual, ckpt=self.agent.residual_ckpt
         )
-        if choice.ckpt is None and choice.model not in ("zero", "hold"):
-            shipped = resources.files("swarmrt.residual").joinpath("checkpoints", f"{choice.model}.pt")
-            choice = ResidualChoice(model=choice.model, ckpt=str(shipped))
+        if choice.ckpt is None and choice.model not in NO_CHECKPOINT:
+            choice = ResidualChoice(model=choice.model, ckpt=str(shipped_checkpoint(choice.model)))
         return choice
 
     def build_scenario(self) -> Scenario:

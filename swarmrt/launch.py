@@ -23,6 +23,7 @@ from pathlib import Path
 
 from swarmrt.config import ConfigError, ResidualChoice, RunConfig, dump_config, load_config
 from swarmrt.fileio import atomic_write_text
+from swarmrt.residual import NO_CHECKPOINT
 
 
 @dataclass
@@ -173,7 +174,7 @@ def preflight_residuals(cfg: RunConfig) -> RunConfig:
     missing: dict[int, str] = {}
     for uav in range(cfg.n_uav):
         choice = cfg.residual_for(uav)
-        if choice.model in ("zero", "hold"):
+        if choice.model in NO_CHECKPOINT:
             continue
         if not has_torch:
             missing[uav] = f"{choice.model}: torch is not installed (pip install -e '.[ml]')"

@@ -16,6 +16,7 @@ messaging) and deadline-miss rate (tick wall time > 50 ms) from the run's metric
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 import time
 from pathlib import Path
@@ -38,13 +39,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", type=Path, default=None, help="write the rows as JSON")
 
 
+@functools.lru_cache(maxsize=8)
+def _test_windows(data: Path, history: int, horizon: int):
+    """The dataset's test windows for (H, T), read once per benchmark run, not once per row."""
+    from swarmrt.residual.data import windows_from_dataset
+
+    return windows_from_dataset(data, history, horizon, split="test")
+
+
 def conditions(model, b: int, data: Path | None, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """hist (b, H, 15), plan (b, T, 6): dataset test windows (cycled) or a noisy hover."""
     H, T = model.history, model.horizon
     if data is not None:
-        from swarmrt.residual.data import windows_from_dataset
-
-        w = windows_from_dataset(data, H, T, split="test")
+        w = _test_windows(Path(data), H, T)
         idx = np.arange(b) % len(w)
         return w.hist[idx], w.plan[idx]
     rng = np.random.default_rng(seed)
@@ -70,11 +77,9 @@ def measure(model, b: int, repeats: int, data: Path | None) -> dict[str, float]:
 
 
 def models(ckpt_dir: Path | None) -> list[tuple[str, object]]:
-    from importlib import resources
+    from swarmrt.residual import CHECKPOINT_DIR, HoldLastResidual, ZeroResidual, make_residual
 
-    from swarmrt.residual import HoldLastResidual, ZeroResidual, make_residual
-
-    root = ckpt_dir or Path(str(resources.files("swarmrt.residual").joinpath("checkpoints")))
+    root = ckpt_dir or CHECKPOINT_DIR
     out: list[tuple[str, object]] = [("dnmpc", ZeroResidual(8)), ("hold", HoldLastResidual(8))]
     for name in ("gp", "dnn", "gpt", "diffusion"):
         path = root / f"{name}.pt"

@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import torch
 from torch import nn
@@ -185,3 +186,33 @@ class TemporalUNet(nn.Module):
             h = block(torch.cat([h, skips[2 - i]], dim=-1), t)
             h = self.upsample[i](h.repeat_interleave(2, dim=1))
         return self.final(h)[:, :T]
+
+
+class _StepNet(nn.Module):
+    """net(x, k, cond_e) with the embedded condition as a positional input (traceable)."""
+
+    def __init__(self, net: TemporalUNet) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, x: torch.Tensor, k: torch.Tensor, cond_e: torch.Tensor) -> torch.Tensor:
+        return self.net(x, k, cond_e=cond_e)
+
+
+def trace_for_sampling(net: TemporalUNet, n: int, T: int):
+    """A frozen TorchScript trace of a conditional, local-free ``net`` for step batches x (n, T, C), k (n,),
+    cond_e (n, 16), callable with the samplers' keyword signature ``(x, k, local=None, cond_e=...)``. The weights
+    are frozen in: trace again after changing them."""
+    ex = (
+        torch.zeros(n, T, net.channels),
+        torch.zeros(n, dtype=torch.long),
+        torch.zeros(n, net.cond_emb[-1].out_features),
+    )
+    with torch.jit.optimized_execution(True), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the T padding branch is a constant for a fixed T: intended
+        traced = torch.jit.freeze(torch.jit.trace(_StepNet(net).eval(), ex, check_trace=False))
+
+    def step(x: torch.Tensor, k: torch.Tensor, local=None, cond_e=None) -> torch.Tensor:
+        return traced(x, k, cond_e)
+
+    return step

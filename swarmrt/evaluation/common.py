@@ -24,11 +24,12 @@ import sys
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from swarmrt.residual import CHECKPOINT_DIR, NO_CHECKPOINT
 
 METHODS: dict[str, str] = {
     "dnmpc": "zero",
@@ -38,22 +39,15 @@ METHODS: dict[str, str] = {
     "gpt": "gpt",
     "dm": "diffusion",
 }
-NO_CKPT = ("zero", "hold")
 EVAL_SEED0 = 1000
-
-
-def shipped_ckpt_dir() -> Path:
-    return Path(str(resources.files("swarmrt.residual").joinpath("checkpoints")))
 
 
 def method_tree(method: str, ckpt_dir: Path | None) -> dict[str, Any]:
     """Config overrides that select ``method``'s residual model."""
     model = METHODS[method]
-    if model in NO_CKPT:
+    if model in NO_CHECKPOINT:
         return {"agent": {"residual": model}}
-    return {
-        "agent": {"residual": model, "residual_ckpt": str((ckpt_dir or shipped_ckpt_dir()) / f"{model}.pt")}
-    }
+    return {"agent": {"residual": model, "residual_ckpt": str((ckpt_dir or CHECKPOINT_DIR) / f"{model}.pt")}}
 
 
 def check_methods(methods: Sequence[str], ckpt_dir: Path | None) -> None:
@@ -61,7 +55,7 @@ def check_methods(methods: Sequence[str], ckpt_dir: Path | None) -> None:
     for m in methods:
         if m not in METHODS:
             raise SystemExit(f"--methods: unknown method {m!r} (choose from {', '.join(METHODS)})")
-        if METHODS[m] in NO_CKPT:
+        if METHODS[m] in NO_CHECKPOINT:
             continue
         path = Path(method_tree(m, ckpt_dir)["agent"]["residual_ckpt"])
         if not path.is_file():
@@ -199,10 +193,20 @@ def parse_methods(text: str) -> list[str]:
     return methods
 
 
-def png_path(args: argparse.Namespace, default_name: str) -> Path | None:
-    if args.png is not None:
-        return args.png
-    return args.json.with_suffix(".png") if args.json is not None else Path(default_name)
+def save_outputs(args: argparse.Namespace, name: str, plot, data, payload: dict[str, Any]) -> None:
+    """``plot(data, png)`` to ``--png`` (default: beside ``--json``, else ``eval_<name>.png``), then the JSON."""
+    png = args.png or (args.json.with_suffix(".png") if args.json is not None else Path(f"eval_{name}.png"))
+    plot(data, png)
+    print(f"wrote {png}")
+    write_json(args.json, payload)
+
+
+def case_tree(base: dict[str, Any], method: str, ckpt_dir: Path | None) -> dict[str, Any]:
+    """A validated RunConfig tree (JSON-ready) of ``base`` with ``method``'s residual model."""
+    from swarmrt.config import RunConfig
+    from swarmrt.dataset.paper import _merge
+
+    return RunConfig.model_validate(_merge(base, method_tree(method, ckpt_dir))).model_dump(mode="json")
 
 
 def write_json(path: Path | None, payload: dict[str, Any]) -> None:

@@ -22,9 +22,8 @@ from swarmrt.evaluation.common import (
     grouped_bars,
     method_tree,
     parse_methods,
-    png_path,
     run_cases,
-    write_json,
+    save_outputs,
 )
 
 SCENARIOS = {"U": "U1-Dense", "L": "L1-Indoor", "F": "F1-Large", "R": "R1-Open"}
@@ -95,9 +94,5 @@ def run(args: argparse.Namespace) -> int:
             f"  {r['method']:<7} {r['scenario']:<5} {fmt(r['force_err_n']):>16} {fmt(r['tracking_err_m']):>18} "
             f"{r['min_separation_m']['mean']:>12.3f}"
         )
-    png = png_path(args, "eval_control.png")
-    if png is not None:
-        plot(rows, png)
-        print(f"wrote {png}")
-    write_json(args.json, {"rows": rows, "trials": results, "protocol": __doc__.strip()})
+    save_outputs(args, "control", plot, rows, {"rows": rows, "trials": results, "protocol": __doc__.strip()})
     return 0

@@ -17,15 +17,14 @@ from swarmrt.evaluation.common import (
     EVAL_SEED0,
     Case,
     add_common_arguments,
+    case_tree,
     check_methods,
     fmt,
     group,
     grouped_bars,
-    method_tree,
     parse_methods,
-    png_path,
     run_cases,
-    write_json,
+    save_outputs,
 )
 
 D_REFS = (1.2, 0.8)
@@ -33,8 +32,7 @@ SPEEDS = (8.0, 10.0)
 
 
 def tree(d_ref: float, speed: float, seed: int, duration: float, method: str, ckpt_dir) -> dict:
-    from swarmrt.config import RunConfig
-    from swarmrt.dataset.paper import ENVIRONMENTS, _merge
+    from swarmrt.dataset.paper import ENVIRONMENTS
 
     base = {
         "swarm": "formation",
@@ -47,7 +45,7 @@ def tree(d_ref: float, speed: float, seed: int, duration: float, method: str, ck
         "nmpc": {"d_min": 0.5},
         "sim": {"disturbances": ENVIRONMENTS["urban"]},
     }
-    return RunConfig.model_validate(_merge(base, method_tree(method, ckpt_dir))).model_dump(mode="json")
+    return case_tree(base, method, ckpt_dir)
 
 
 def plot(rows: list[dict], path) -> None:
@@ -100,9 +98,7 @@ def run(args: argparse.Namespace) -> int:
     for r in rows:
         print(f"  {r['method']:<7} {r['d_ref_m']:>6.1f} {r['v_mps']:>5.0f} {fmt(r['formation_rmse_m'], 4):>18} "
               f"{r['min_separation_m']['mean']:>12.3f}")  # fmt: skip
-    png = png_path(args, "eval_formation.png")
-    if png is not None:
-        plot(rows, png)
-        print(f"wrote {png}")
-    write_json(args.json, {"rows": rows, "trials": results, "protocol": __doc__.strip()})
+    save_outputs(
+        args, "formation", plot, rows, {"rows": rows, "trials": results, "protocol": __doc__.strip()}
+    )
     return 0

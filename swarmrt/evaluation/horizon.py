@@ -19,22 +19,20 @@ from swarmrt.evaluation.common import (
     EVAL_SEED0,
     Case,
     add_common_arguments,
+    case_tree,
     check_methods,
     fmt,
     group,
-    method_tree,
     parse_methods,
-    png_path,
     run_cases,
-    write_json,
+    save_outputs,
 )
 
 HORIZONS = (4, 8, 12, 16, 24, 32, 48)
 
 
 def tree(n: int, seed: int, duration: float, method: str, ckpt_dir) -> dict:
-    from swarmrt.config import RunConfig
-    from swarmrt.dataset.paper import ENVIRONMENTS, _merge
+    from swarmrt.dataset.paper import ENVIRONMENTS
 
     base = {
         "swarm": "horizon",
@@ -47,7 +45,7 @@ def tree(n: int, seed: int, duration: float, method: str, ckpt_dir) -> dict:
         "nmpc": {"horizon": n},
         "sim": {"disturbances": ENVIRONMENTS["urban"]},
     }
-    return RunConfig.model_validate(_merge(base, method_tree(method, ckpt_dir))).model_dump(mode="json")
+    return case_tree(base, method, ckpt_dir)
 
 
 def plot(rows: list[dict], path) -> None:
@@ -110,9 +108,5 @@ def run(args: argparse.Namespace) -> int:
     for r in rows:
         print(f"  {r['method']:<7} {r['horizon']:>3} {fmt(r['tracking_err_m'], 4):>16} "
               f"{r['solve_ms_median']['mean']:>18.3f} {r['residual_ms_median']['mean']:>14.3f}")  # fmt: skip
-    png = png_path(args, "eval_horizon.png")
-    if png is not None:
-        plot(rows, png)
-        print(f"wrote {png}")
-    write_json(args.json, {"rows": rows, "trials": results, "protocol": __doc__.strip()})
+    save_outputs(args, "horizon", plot, rows, {"rows": rows, "trials": results, "protocol": __doc__.strip()})
     return int(not np.isfinite([r["tracking_err_m"]["mean"] for r in rows]).all())

@@ -29,16 +29,16 @@ import numpy as np
 from swarmrt.evaluation.common import (
     EVAL_SEED0,
     METHODS,
-    NO_CKPT,
     Case,
     add_common_arguments,
+    case_tree,
     fmt,
     group,
     parse_methods,
-    png_path,
     run_cases,
-    write_json,
+    save_outputs,
 )
+from swarmrt.residual import NO_CHECKPOINT
 
 KINDS = ("gaussian", "cauchy")
 QUICK = {  # training budgets for 10 s of data (fields absent from a model's Config are ignored)
@@ -85,13 +85,13 @@ def train_models(kind: str, methods: list[str], train_s: float, work: Path) -> P
 
     out = work / kind
     out.mkdir(parents=True, exist_ok=True)
-    if all(METHODS[m] in NO_CKPT for m in methods):
+    if all(METHODS[m] in NO_CHECKPOINT for m in methods):
         return out
     cfg = RunConfig.model_validate(base_tree(kind, 0, train_s, 0.0))
     rec = run_inprocess(cfg)
     for m in methods:
         name = METHODS[m]
-        if name in NO_CKPT:
+        if name in NO_CHECKPOINT:
             continue
         cls = residual_class(name)
         fields = {f.name for f in dataclasses.fields(cls.Config)}
@@ -123,9 +123,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from swarmrt.dataset.paper import _merge
-    from swarmrt.evaluation.common import method_tree
-
     methods = parse_methods(args.methods)
     bad = [m for m in methods if m not in METHODS]
     if bad:
@@ -135,7 +132,7 @@ def run(args: argparse.Namespace) -> int:
         ckpt_dir = train_models(kind, methods, args.train_s, args.work)
         for m in methods:
             for s in range(args.seeds):
-                tree = _merge(base_tree(kind, EVAL_SEED0 + s, args.duration, 0.4), method_tree(m, ckpt_dir))
+                tree = case_tree(base_tree(kind, EVAL_SEED0 + s, args.duration, 0.4), m, ckpt_dir)
                 cases.append(Case({"method": m, "noise": kind, "seed": s}, tree, traces=True))
     results = [reduce_trial(r, 0.05) for r in run_cases(cases, args.jobs, "eval noise")]
     rows = group(
@@ -150,11 +147,7 @@ def run(args: argparse.Namespace) -> int:
     for r in rows:
         print(f"  {r['noise']:<9} {r['method']:<7} {fmt(r['converged_rmse_m'], 4):>22} {fmt(r['peak_err_m']):>16} "
               f"{fmt(r['osc_std_m'], 4):>18}")  # fmt: skip
-    png = png_path(args, "eval_noise.png")
-    if png is not None:
-        plot(results, png)
-        print(f"wrote {png}")
-    write_json(args.json, {"rows": rows, "trials": results, "protocol": __doc__.strip()})
+    save_outputs(args, "noise", plot, results, {"rows": rows, "trials": results, "protocol": __doc__.strip()})
     return 0
 
 

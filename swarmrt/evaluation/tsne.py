@@ -27,8 +27,7 @@ from swarmrt.evaluation.common import (
     mean_std,
     method_tree,
     parse_methods,
-    png_path,
-    write_json,
+    save_outputs,
 )
 
 
@@ -91,12 +90,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"  {'method':<10} {'force RMSE [N]':>18} {'energy distance to true':>24}")
     for r in rows:
         print(f"  {r['method']:<10} {fmt(r['force_rmse_n']):>18} {fmt(r['energy_distance']):>24}")
-    png = png_path(args, "eval_tsne.png")
-    if png is not None:
-        plot(parts, png)
-        print(f"wrote {png}")
-    write_json(args.json, {"rows": rows, "windows": n, "seeds": args.seeds, "horizon": T,
-                           "embedding": {k: v.tolist() for k, v in parts.items()}, "protocol": __doc__.strip()})  # fmt: skip
+    payload = {"rows": rows, "windows": n, "seeds": args.seeds, "horizon": T,
+               "embedding": {k: v.tolist() for k, v in parts.items()}, "protocol": __doc__.strip()}  # fmt: skip
+    save_outputs(args, "tsne", plot, parts, payload)
     return 0
 
 

@@ -13,7 +13,18 @@ from pathlib import Path
 
 from swarmrt.residual.base import HoldLastResidual, ResidualForecast, ResidualModel, ZeroResidual
 
+NO_CHECKPOINT = ("zero", "hold")  # models that need no checkpoint (and no torch)
+CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"  # the shipped ones: <model>.pt
+
+
+def shipped_checkpoint(name: str) -> Path:
+    """The shipped checkpoint of learned model ``name`` (may not exist)."""
+    return CHECKPOINT_DIR / f"{name}.pt"
+
+
 __all__ = [
+    "CHECKPOINT_DIR",
+    "NO_CHECKPOINT",
     "MODELS",
     "ResidualForecast",
     "ResidualModel",
@@ -21,6 +32,7 @@ __all__ = [
     "make_residual",
     "residual_class",
     "registry",
+    "shipped_checkpoint",
 ]
 
 # registry name -> (module, class); imported only when asked for

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import warnings
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -123,20 +122,14 @@ class DiffusionResidual(LearnedResidual):
         return np.concatenate([h.reshape(len(h), -1), p[:, 0]], axis=1).astype(np.float32)
 
     def _traced_net(self, n: int):
-        """The U-Net traced with TorchScript for a step batch of n = B * S rows (cached per n; halves the
-        per-call overhead of the small net on CPU). Same numbers as eager (tested); ``fast = False`` disables."""
-        import torch
-
+        """The U-Net traced for a step batch of n = B * S rows (cached per n; halves the per-call overhead of
+        the small net on CPU). Same numbers as eager (tested); ``fast = False`` disables it."""
         if not self.fast:
             return None
         if n not in self._traced:
-            net = self.diff.net
-            e_dim = net.cond_emb[-1].out_features
-            ex = (torch.zeros(n, self.horizon, 3), torch.zeros(n, dtype=torch.long), torch.zeros(n, e_dim))
-            with torch.jit.optimized_execution(True), warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # the T padding branch is a constant for a fixed T: intended
-                traced = torch.jit.freeze(torch.jit.trace(_StepNet(net).eval(), ex, check_trace=False))
-            self._traced[n] = _TracedStep(traced)
+            from swarmrt.diffusion.unet import trace_for_sampling
+
+            self._traced[n] = trace_for_sampling(self.diff.net, n, self.horizon)
         return self._traced[n]
 
     def _sample(self, cond, generator=None):
@@ -272,33 +265,3 @@ def config_from_dict(d: dict[str, Any]) -> DiffusionConfig:
     if unknown:
         raise ValueError(f"diffusion residual config: unknown keys {unknown} (known: {sorted(names)})")
     return DiffusionConfig(**d)
-
-
-def _step_module():
-    import torch
-
-    class StepNet(torch.nn.Module):
-        """net(x, k, cond_e) with the embedded condition as a positional input (traceable)."""
-
-        def __init__(self, net) -> None:
-            super().__init__()
-            self.net = net
-
-        def forward(self, x, k, cond_e):
-            return self.net(x, k, cond_e=cond_e)
-
-    return StepNet
-
-
-def _StepNet(net):  # noqa: N802 - a factory standing in for the class (torch is imported lazily)
-    return _step_module()(net)
-
-
-class _TracedStep:
-    """Calls a traced StepNet with the sampler's keyword signature (local must be None)."""
-
-    def __init__(self, traced) -> None:
-        self.traced = traced
-
-    def __call__(self, x, k, local=None, cond_e=None):
-        return self.traced(x, k, cond_e)
