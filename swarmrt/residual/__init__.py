@@ -11,7 +11,7 @@ import importlib
 from collections.abc import Iterator, Mapping
 from pathlib import Path
 
-from swarmrt.residual.base import HoldLastResidual, ResidualForecast, ResidualModel, ZeroResidual
+from swarmrt.residual.base import HoldLastResidual, ResidualModel, ZeroResidual
 
 NO_CHECKPOINT = ("zero", "hold")  # models that need no checkpoint (and no torch)
 CHECKPOINT_DIR = Path(__file__).parent / "checkpoints"  # the shipped ones: <model>.pt
@@ -26,7 +26,6 @@ __all__ = [
     "CHECKPOINT_DIR",
     "NO_CHECKPOINT",
     "MODELS",
-    "ResidualForecast",
     "ResidualModel",
     "ZeroResidual",
     "make_residual",

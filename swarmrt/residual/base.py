@@ -27,7 +27,6 @@ x, y as meaningless (re-centre positions on the last observed one). Learned mode
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
@@ -35,14 +34,6 @@ import numpy as np
 HIST_FEATURES = ("px", "py", "pz", "vx", "vy", "vz", "ax", "ay", "az", "ux", "uy", "uz", "dx", "dy", "dz")
 PLAN_FEATURES = HIST_FEATURES[:6]
 N_HIST, N_PLAN = len(HIST_FEATURES), len(PLAN_FEATURES)
-
-
-@dataclass
-class ResidualForecast:
-    """One UAV's forecast: mean (T, 3) [N], std (T, 3) [N] (spread over samples; zeros if deterministic)."""
-
-    mean: np.ndarray
-    std: np.ndarray
 
 
 class ResidualModel(Protocol):
