@@ -1,5 +1,5 @@
 """``DroneAgent``: one UAV's brain, without any I/O. The process wrapper (:mod:`agents.process`) and the
-in-process runner (:mod:`swarmrt.inprocess`) both call ``tick(state)`` once per control period.
+in-process runner (:mod:`swarmrt.run.inprocess`) both call ``tick(state)`` once per control period.
 
 One tick: read own state -> neighbours' latest plans (time-aligned by the controller) and predicted
 positions -> residual forecast -> NMPC step -> Command + own time-stamped plan. Neighbours are the
@@ -21,7 +21,6 @@ import numpy as np
 from agents.inbox import PlanInbox
 from agents.residual_feed import ResidualFeed
 from bus_schemas import Command, DroneState, Header, PlanBroadcast
-from sim.scenarios import Scenario
 from swarmrt.config import RunConfig
 from swarmrt.dynamics import PointMassParams
 from swarmrt.linkemu import LinkTable
@@ -29,6 +28,7 @@ from swarmrt.nmpc import NmpcController, NmpcResult
 from swarmrt.predictor import make_predictor
 from swarmrt.predictor.methods import CKPT_DIR
 from swarmrt.residual import ZeroResidual, make_residual
+from swarmrt.scenarios import Scenario
 
 LAND_SPEED = 0.5  # [m/s]
 

@@ -30,7 +30,8 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from sim.disturbances import DisturbanceConfig, Disturbances
+from sim.disturbances import Disturbances
+from swarmrt.config.disturbances import DisturbanceConfig
 from swarmrt.dynamics import PointMassParams, step_np
 
 

@@ -75,8 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     ep = esub.add_parser(
         "prediction", help="Table I: ADE/FDE of every predictor on our dataset and real data"
     )
-    ep.set_defaults(_module="swarmrt.predictor.evaluate")
-    importlib.import_module("swarmrt.predictor.evaluate").add_arguments(ep)
+    ep.set_defaults(_module="swarmrt.evaluation.prediction")
+    importlib.import_module("swarmrt.evaluation.prediction").add_arguments(ep)
     for name, help_ in EVALS.items():
         e = esub.add_parser(
             name,
@@ -90,7 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
     tsub = tr.add_subparsers(dest="train", required=True)
     for name, (_, help_) in TRAINERS.items():
         tsub.add_parser(name, help=f"{help_} (see: swarmrt train {name} --help)")
-    for name, mod in (("run", "swarmrt.launch"), ("demo", "swarmrt.launch")):
+    for name, mod in (("run", "swarmrt.run.launch"), ("demo", "swarmrt.run.launch")):
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError:

@@ -22,7 +22,6 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from sim.scenarios import Circle, FormationReference, Hover, polygon_offsets
 from sim.world import World
 from swarmrt.bench import machine_info
 from swarmrt.dynamics import PointMassParams
@@ -30,6 +29,7 @@ from swarmrt.fileio import atomic_write_json
 from swarmrt.metrics import constrained_pairs, formation_rmse, min_separation, summarize, tracking_rmse
 from swarmrt.nmpc.config import NmpcConfig
 from swarmrt.nmpc.loop import run_loop
+from swarmrt.scenarios import Circle, FormationReference, Hover, polygon_offsets
 
 SOLVERS = ("rti", "ipopt", "opti")  # default, converged reference, baseline
 CONFIGS = ((8, 3), (16, 3), (32, 3), (16, 7))  # (N, UAVs): 2 neighbours, and 6 neighbours at N = 16

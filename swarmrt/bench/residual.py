@@ -99,7 +99,7 @@ def realtime_run(seconds: float, out: Path) -> dict:
     import json
 
     from swarmrt.config import load_config
-    from swarmrt.launch import Launcher
+    from swarmrt.run.launch import Launcher
 
     cfg = load_config(
         None, ["clock=realtime", f"duration_s={seconds}", "agent.residual=diffusion"], preset="demo"

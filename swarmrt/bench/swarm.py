@@ -1,6 +1,6 @@
 """``swarmrt bench swarm``: lockstep runs with M UAVs as real OS processes: per-agent tick cost and memory.
 
-Protocol. For each M in ``--sizes`` one ``swarmrt run`` (:class:`swarmrt.launch.Launcher`): the sim, M
+Protocol. For each M in ``--sizes`` one ``swarmrt run`` (:class:`swarmrt.run.launch.Launcher`): the sim, M
 agent processes and the supervisor over zenoh on loopback, lockstep clock, scenario ``grid-hover``
 (``n_uav`` = M, d_ref 1.2 m, hover at 2 m), default (moderate) disturbances, no link faults, the default
 DNMPC (GN-RTI + HPIPM, N = 16). Each agent keeps its K = ``--neighbours`` nearest UAVs in the layout
@@ -231,7 +231,7 @@ def run_size(m: int, args: argparse.Namespace, out: Path) -> dict:
     import json
 
     from swarmrt.config import ConfigError, load_config
-    from swarmrt.launch import Launcher, tail
+    from swarmrt.run.launch import Launcher, tail
 
     try:
         cfg = load_config(None, size_overrides(m, args))

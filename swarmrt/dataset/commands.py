@@ -28,7 +28,7 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _stats(args: argparse.Namespace) -> int:
-    from swarmrt.dataset.io import Dataset, DatasetError
+    from swarmrt.dataformat import Dataset, DatasetError
     from swarmrt.dataset.stats import format_table, scenario_stats
     from swarmrt.fileio import atomic_write_json
 
@@ -57,7 +57,7 @@ def _stats(args: argparse.Namespace) -> int:
 
 
 def _plot(args: argparse.Namespace) -> int:
-    from swarmrt.dataset.io import Dataset, DatasetError
+    from swarmrt.dataformat import Dataset, DatasetError
     from swarmrt.dataset.plot import plot_scenario
 
     try:

@@ -1,6 +1,6 @@
 """``swarmrt dataset generate``: fly the six paper scenarios in closed loop and write the dataset.
 
-Each scenario runs the in-process runner (:func:`swarmrt.inprocess.run_inprocess`: the same Simulator and
+Each scenario runs the in-process runner (:func:`swarmrt.run.inprocess.run_inprocess`: the same Simulator and
 DroneAgent classes as the processes, nominal DNMPC, zero residual) for ``frames / 10 Hz`` seconds. The
 20 Hz record becomes (a) 10 Hz frames (:func:`swarmrt.dataset.paper.record_frames`: every second control
 tick, accelerations from the change of velocity over the control period) annotated with the formation
@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmrt.dataset.io import CONTROL_COLUMNS, DATASET_SCHEMA, MANIFEST, frame_columns, sha256
+from swarmrt.dataformat import CONTROL_COLUMNS, DATASET_SCHEMA, MANIFEST, frame_columns, sha256
 from swarmrt.fileio import atomic_write_json, atomic_write_text
 
 FRAME_RATE_HZ = 10.0
@@ -54,7 +54,7 @@ def generate_scenario(name: str, seed: int, out: str, max_frames: int | None = N
     from swarmrt.config import dump_config
     from swarmrt.dataset.annotate import swarm_annotations
     from swarmrt.dataset.paper import PAPER_TABLE, paper_scenario_config, record_frames
-    from swarmrt.inprocess import run_inprocess
+    from swarmrt.run.inprocess import run_inprocess
 
     out_dir = Path(out)
     n_frames = int(PAPER_TABLE[name]["frames"])

@@ -2,9 +2,9 @@
 
 :data:`PAPER_TABLE` holds Table II exactly as published (same dict shape as
 :func:`swarmrt.dataset.stats.scenario_stats`). :func:`paper_scenario_config` builds a :class:`RunConfig` whose
-closed loop (our simulator + DNMPC, :func:`swarmrt.inprocess.run_inprocess`) reproduces a scenario's means:
+closed loop (our simulator + DNMPC, :func:`swarmrt.run.inprocess.run_inprocess`) reproduces a scenario's means:
 
-* path: ``triangle-wander`` (:class:`sim.scenarios.Wander`) with the table's mean speed and turning
+* path: ``triangle-wander`` (:class:`swarmrt.scenarios.Wander`) with the table's mean speed and turning
   intensity, speed-level spread from the table's speed std and phase shares tuned so the frame labels
   (:mod:`swarmrt.dataset.annotate`) come out near the table's intention counts;
 * formation: 3-UAV triangle; L1-Indoor and F2-Complex raise UAV 0 by ``dz`` (downwash on the two below); the
@@ -28,37 +28,11 @@ import numpy as np
 from swarmrt.config import RunConfig
 from swarmrt.dataset.annotate import swarm_annotations
 from swarmrt.dataset.stats import scenario_stats
+from swarmrt.dataset.table2 import PAPER_TABLE
 
 FRAME_RATE_HZ = 10.0
 
 
-def _row(frames: int, dist: tuple, speed: tuple, turn: tuple, intent: tuple, sectors: tuple) -> dict:
-    ms = ("mean", "std")
-    return {
-        "frames": frames,
-        "inter_uav_distance_m": dict(zip(ms, dist, strict=True)),
-        "speed_mps": dict(zip(ms, speed, strict=True)),
-        "turning_intensity_inv_m": dict(zip(ms, turn, strict=True)),
-        "intention_counts": dict(zip(("accelerating", "decelerating", "steady"), intent, strict=True)),
-        "sector_counts": {str(i + 1): n for i, n in enumerate(sectors)},
-    }
-
-
-# Table II of the paper (mean, std), intention counts (up, down, steady), target sectors #1..#8.
-PAPER_TABLE: dict[str, dict] = {
-    "U1-Dense": _row(800, (3.45, 0.18), (3.20, 0.60), (0.18, 0.10), (180, 260, 360),
-                     (90, 80, 140, 60, 120, 110, 150, 50)),
-    "U2-Sparse": _row(1600, (5.80, 0.22), (4.10, 0.70), (0.12, 0.08), (320, 420, 860),
-                      (160, 140, 260, 180, 300, 280, 190, 90)),
-    "L1-Indoor": _row(1200, (1.30, 0.15), (2.40, 0.50), (0.22, 0.12), (210, 290, 700),
-                      (110, 160, 220, 180, 90, 150, 210, 80)),
-    "F1-Large": _row(1500, (1.70, 0.25), (4.80, 0.80), (0.09, 0.06), (360, 420, 720),
-                     (200, 220, 260, 300, 180, 220, 80, 40)),
-    "F2-Complex": _row(2000, (1.55, 0.20), (4.20, 0.75), (0.15, 0.09), (480, 520, 1000),
-                       (260, 300, 320, 360, 240, 260, 180, 80)),
-    "R1-Open": _row(900, (3.90, 0.30), (5.60, 0.90), (0.07, 0.05), (200, 260, 440),
-                    (120, 140, 160, 180, 110, 100, 60, 30)),
-}  # fmt: skip
 SCENARIO_NAMES = tuple(PAPER_TABLE)
 
 _OFF = {"enabled": False}
@@ -213,7 +187,7 @@ class Frames:
 
 
 def record_frames(rec: Any, rate_hz: float = FRAME_RATE_HZ, n_frames: int | None = None) -> Frames:
-    """Downsample a :class:`swarmrt.inprocess.RunRecord` (control rate, period dt) to ``rate_hz`` frames.
+    """Downsample a :class:`swarmrt.run.inprocess.RunRecord` (control rate, period dt) to ``rate_hz`` frames.
 
     Every ``step = round(1 / (dt rate_hz))``-th tick is kept (ticks 0, 2, 4, ... at 20 Hz -> 10 Hz); ``acc``
     is the mean acceleration over the control period that starts at the frame, ``(v_{k+1} - v_k) / dt``
@@ -242,7 +216,7 @@ def frames_stats(fr: Frames) -> dict:
 
 def run_paper_scenario(name: str, seed: int = 0, frames: int | None = None) -> tuple[Frames, dict]:
     """Closed loop (in-process) of scenario ``name`` -> (10 Hz frames, statistics)."""
-    from swarmrt.inprocess import run_inprocess
+    from swarmrt.run.inprocess import run_inprocess
 
     fr = record_frames(run_inprocess(paper_scenario_config(name, seed, frames)))
     return fr, frames_stats(fr)

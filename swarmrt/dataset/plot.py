@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from swarmrt.dataset.io import Frames
+from swarmrt.dataformat import Frames
 
 
 def plot_scenario(frames: Frames, path: str | Path) -> Path:

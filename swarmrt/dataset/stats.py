@@ -12,7 +12,7 @@ and the frame labels ``intention`` (K,) (codes of :class:`swarmrt.dataset.annota
 * ``sector_counts``: frames per sector ``"1"``..``"8"``.
 
 Each ``{mean, std}`` is the population mean / std (ddof = 0). The dict is JSON-serialisable and has the same
-shape as the rows of :data:`swarmrt.dataset.paper.PAPER_TABLE`.
+shape as the rows of :data:`swarmrt.dataset.table2.PAPER_TABLE`.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from swarmrt.dataset.annotate import N_SECTORS, Intention
+from swarmrt.dataset.table2 import PAPER_TABLE
 from swarmrt.metrics import pair_distances
 
 MIN_SPEED_MPS = 0.5
@@ -88,8 +89,6 @@ def compare_to_paper(name: str, stats: Mapping, paper: Mapping | None = None) ->
     ``sector.<1..8>``. ``paper`` defaults to ``PAPER_TABLE[name]``.
     """
     if paper is None:
-        from swarmrt.dataset.paper import PAPER_TABLE
-
         if name not in PAPER_TABLE:
             raise KeyError(f"unknown paper scenario {name!r}; known: {', '.join(PAPER_TABLE)}")
         paper = PAPER_TABLE[name]
@@ -126,8 +125,6 @@ def format_table(all_stats: Mapping[str, Mapping], paper: Mapping[str, Mapping] 
     diff is that of the mean.
     """
     if paper is None:
-        from swarmrt.dataset.paper import PAPER_TABLE
-
         paper = PAPER_TABLE
     names = list(all_stats)
     lab_w, col_w = 26, 30

@@ -5,7 +5,7 @@ Methods (JSON names, paper Tables III-IV): ``dnmpc`` nominal DNMPC (zero residua
 ``dm`` (diffusion: DM-NMPC); each learned one flies with its checkpoint (``--ckpt-dir DIR`` holding
 ``<model>.pt``; default the shipped ``swarmrt/residual/checkpoints``). Seeds: evaluation seed s runs the
 config with ``seed = EVAL_SEED0 + s`` (paths, gusts and noise all differ from the dataset's seed 0, on which
-the models were trained). Per run (in-process lockstep, :func:`swarmrt.inprocess.run_inprocess`), after
+the models were trained). Per run (in-process lockstep, :func:`swarmrt.run.inprocess.run_inprocess`), after
 ``skip_s`` of warm-up:
 
 * ``tracking_err_m``: RMS over ticks and UAVs of ``||p - p_ref||`` (3-D);
@@ -86,8 +86,8 @@ def run_case(case: Case) -> dict[str, Any]:
     except ImportError:
         pass
     from swarmrt.config import RunConfig
-    from swarmrt.inprocess import run_inprocess
     from swarmrt.metrics import constrained_pairs, formation_rmse, pair_distances
+    from swarmrt.run.inprocess import run_inprocess
 
     cfg = RunConfig.model_validate(case.tree)
     rec = run_inprocess(cfg)

@@ -78,10 +78,10 @@ def base_tree(kind: str, seed: int, duration: float, jitter: float) -> dict:
 def train_models(kind: str, methods: list[str], train_s: float, work: Path) -> Path:
     """Fly the training run, train each learned method on it; returns the folder of ``<model>.pt``."""
     from swarmrt.config import RunConfig
-    from swarmrt.inprocess import run_inprocess
     from swarmrt.residual import residual_class
     from swarmrt.residual.data import windows_from_arrays
     from swarmrt.residual.learned import save_residual
+    from swarmrt.run.inprocess import run_inprocess
 
     out = work / kind
     out.mkdir(parents=True, exist_ok=True)

@@ -20,7 +20,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from swarmrt.predictor.nets import PastEncoder, mlp
+from swarmrt.predictor.blocks import PastEncoder, mlp
 
 
 def _err(o: torch.Tensor, target: torch.Tensor, valid: torch.Tensor, w: torch.Tensor) -> torch.Tensor:

@@ -11,7 +11,7 @@ A :class:`Windows` holds ``B`` windows of up to ``A`` agents each, in metres, wo
   window in its source's frame grid) plus builder notes.
 
 Builders never let a window cross a change of split: :func:`windows_from_frames` cuts the frames into contiguous
-split blocks (:func:`swarmrt.dataset.io.split_blocks`) and windows live inside one block.
+split blocks (:func:`swarmrt.dataformat.split_blocks`) and windows live inside one block.
 
 No torch here: the classical predictors and the agents use these arrays directly; the learned models convert.
 """
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmrt.dataset.io import split_blocks
+from swarmrt.dataformat import split_blocks
 
 OBS, PRED = 8, 12
 
@@ -198,7 +198,7 @@ def windows_from_recording(
     min_agents: int = 1,
     rate_hz: float | None = None,
 ) -> Windows:
-    """Windows from a :class:`swarmrt.importers.Recording` resampled by ``rec.frames(rate_hz)``.
+    """Windows from a :class:`swarmrt.dataset.importers.Recording` resampled by ``rec.frames(rate_hz)``.
 
     Agents outside their track's time span are NaN there and so masked out of windows that touch it; windows
     with more than ``max_agents`` present agents (ETH/UCY reaches ~75) are chunked (see :func:`windows_from_frames`).
@@ -253,7 +253,7 @@ def windows_from_dataset(
 
     ``scenarios`` None = all in the manifest. B may be 0 (no block of the split is ``obs + pred`` frames long).
     """
-    from swarmrt.dataset.io import Dataset
+    from swarmrt.dataformat import Dataset
 
     ds = Dataset(path)
     names = (
@@ -281,7 +281,7 @@ def windows_from_eth_ucy(
     max_agents: int = 64,
 ) -> Windows:
     """All files of ``root/<scene>/<split>/`` (ETH/UCY leave-one-out layout, 2.5 Hz) as one Windows."""
-    from swarmrt.importers import load_eth_ucy_scene
+    from swarmrt.dataset.importers import load_eth_ucy_scene
 
     recs = load_eth_ucy_scene(root, scene, split)
     w = concat_windows([windows_from_recording(r, obs, pred, stride, max_agents) for r in recs])

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmrt.dataset.io import SPLITS, ControlLog, Dataset
+from swarmrt.dataformat import SPLITS, ControlLog, Dataset
 from swarmrt.residual.base import N_HIST, N_PLAN
 from swarmrt.residual.learned import ResidualWindows
 
@@ -75,7 +75,7 @@ def windows_from_control_log(
     log: ControlLog, history: int, horizon: int, stride: int = 1, split: str | None = None, frames=None
 ) -> ResidualWindows:
     """Windows of one scenario's control log. ``split`` keeps only windows inside that split's blocks (needs
-    ``frames``: the scenario's :class:`swarmrt.dataset.io.Frames`, or anything with ``t`` (F,) and ``split``
+    ``frames``: the scenario's :class:`swarmrt.dataformat.Frames`, or anything with ``t`` (F,) and ``split``
     (F,)); with ``frames`` and ``split=None`` all splits are used, still never crossing a change of label."""
     _check_counts(history, horizon, stride)
     if split is not None and split not in SPLITS:

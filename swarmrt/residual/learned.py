@@ -127,8 +127,8 @@ class LearnedResidual(ABC):
 def save_residual(path: str | Path, model: LearnedResidual, data_hash: str | None, metrics: dict) -> None:
     import torch
 
-    from swarmrt.bench import git_revision
     from swarmrt.fileio import atomic_open
+    from swarmrt.provenance import git_revision
 
     payload = {
         "format_version": FORMAT_VERSION,

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from swarmrt.config import load_config
-from swarmrt.launch import Launcher
+from swarmrt.run.launch import Launcher
 
 BASE = [
     "duration_s=6.0",

@@ -9,8 +9,8 @@ import os
 import numpy as np
 import pytest
 
-from swarmrt.inprocess import run_inprocess
-from swarmrt.runlog import read_ticks_csv
+from swarmrt.run.inprocess import run_inprocess
+from swarmrt.run.runlog import read_ticks_csv
 
 pytestmark = pytest.mark.integration
 

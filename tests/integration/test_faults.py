@@ -12,7 +12,7 @@ import pytest
 
 from bus_schemas import keys
 from swarmrt.bus import Bus, loopback_config
-from swarmrt.launch import free_ports
+from swarmrt.run.launch import free_ports
 
 from .conftest import children_alive, pid_exists
 

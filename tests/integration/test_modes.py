@@ -10,8 +10,8 @@ import pytest
 
 from bus_schemas import EStop, Header, keys
 from swarmrt.bus import Bus, loopback_config
-from swarmrt.launch import free_ports
-from swarmrt.runlog import read_ticks_csv
+from swarmrt.run.launch import free_ports
+from swarmrt.run.runlog import read_ticks_csv
 
 from .test_faults import _ticks_logged, wait_for
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from swarmrt.config import ConfigError, load_config
-from swarmrt.inprocess import run_inprocess
-from swarmrt.launch import preflight_residuals
-from swarmrt.runlog import read_ticks_csv
+from swarmrt.run.inprocess import run_inprocess
+from swarmrt.run.launch import preflight_residuals
+from swarmrt.run.runlog import read_ticks_csv
 
 pytestmark = pytest.mark.integration
 pytest.importorskip("torch")

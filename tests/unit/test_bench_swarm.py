@@ -16,7 +16,7 @@ def parse(*argv: str) -> argparse.Namespace:
 
 
 def fake_metrics(m: int = 4, k: int = 2, pid0: int = 100) -> dict:
-    """A synthetic metrics.json dict shaped like swarmrt.report.assemble's output."""
+    """A synthetic metrics.json dict shaped like swarmrt.run.report.assemble's output."""
     per_uav, links = {}, {}
     for i in range(m):
         per_uav[str(i)] = {

@@ -7,9 +7,9 @@ import json
 import numpy as np
 import pytest
 
+from swarmrt.dataformat import MANIFEST, Dataset, DatasetError, split_blocks
 from swarmrt.dataset import generate as gen
-from swarmrt.dataset.io import MANIFEST, Dataset, DatasetError, split_blocks
-from swarmrt.importers import RecordingFormatError, load_swarmrt_dataset
+from swarmrt.dataset.importers import RecordingFormatError, load_swarmrt_dataset
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,9 @@ import copy
 import numpy as np
 import pytest
 
-from sim.scenarios import triangle_offsets
 from swarmrt.dataset.paper import PAPER_TABLE, SCENARIO_NAMES
 from swarmrt.dataset.stats import compare_to_paper, format_table, scenario_stats, turning_intensity
+from swarmrt.scenarios import triangle_offsets
 
 
 def _circle_swarm(k: int = 200, radius: float = 10.0, speed: float = 4.0, d: float = 2.0):

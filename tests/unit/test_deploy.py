@@ -1,6 +1,6 @@
 """deploy/: every run config loads, every zenoh JSON5 parses, and the ground-station router works.
 
-The router tests start ``python -m swarmrt.router`` with ``sys.executable`` on fresh loopback ports
+The router tests start ``python -m swarmrt.run.router`` with ``sys.executable`` on fresh loopback ports
 (never the fixed 7447 of the deployment file) and kill and reap it in ``finally`` whatever happens.
 """
 
@@ -22,7 +22,7 @@ import zenoh
 from bus_schemas import keys
 from swarmrt.bus import Bus, BusConfig
 from swarmrt.config import load_config
-from swarmrt.router import router_config
+from swarmrt.run.router import router_config
 
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"
@@ -112,7 +112,7 @@ def test_router_config_choices() -> None:
 @pytest.mark.parametrize("use_file", [False, True], ids=["listen", "file+listen"])
 def test_router_process(free_port: Callable[[], int], use_file: bool) -> None:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    cmd = [sys.executable, "-m", "swarmrt.router", "--listen", endpoint, "--swarm", SWARM]
+    cmd = [sys.executable, "-m", "swarmrt.run.router", "--listen", endpoint, "--swarm", SWARM]
     if use_file:
         cmd += ["--zenoh-config", str(DEPLOY / "zenoh" / "router.json5")]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, bufsize=0)
@@ -156,7 +156,7 @@ def test_lab_topology_through_router(free_port: Callable[[], int], tmp_path: Pat
         "sim.startup_timeout_s=60",
     ]
     router = subprocess.Popen(
-        [sys.executable, "-m", "swarmrt.router", "--listen", endpoint, "--swarm", "lab"],
+        [sys.executable, "-m", "swarmrt.run.router", "--listen", endpoint, "--swarm", "lab"],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stdin=subprocess.DEVNULL,
@@ -165,7 +165,7 @@ def test_lab_topology_through_router(free_port: Callable[[], int], tmp_path: Pat
     procs: list[subprocess.Popen] = []
     try:
         assert "router up" in _readline(router, timeout=30)
-        runs = [["swarmrt.supervisor", "--zenoh-config", str(ground), "--out", str(tmp_path / "run")]]
+        runs = [["swarmrt.run.supervisor", "--zenoh-config", str(ground), "--out", str(tmp_path / "run")]]
         runs += [["agents", "--id", str(i), "--zenoh-config", str(drone)] for i in range(3)]
         runs += [["sim", "--zenoh-config", str(ground)]]
         for i, (module, *extra) in enumerate(runs):

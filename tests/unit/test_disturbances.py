@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from sim.disturbances import DisturbanceConfig, Disturbances, GustWind, WindConfig
+from sim.disturbances import Disturbances, GustWind
+from swarmrt.config.disturbances import DisturbanceConfig, WindConfig
 
 
 def test_presets_and_defaults() -> None:

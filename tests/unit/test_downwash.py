@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from sim.disturbances import DisturbanceConfig, Disturbances, Downwash, DownwashConfig
+from sim.disturbances import Disturbances, Downwash
 from sim.world import World
+from swarmrt.config.disturbances import DisturbanceConfig, DownwashConfig
 from swarmrt.dynamics import PointMassParams
 
 OFF = {"mass": {"enabled": False}, "drag": {"enabled": False}, "wind": {"enabled": False},

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarmrt.importers import (
+from swarmrt.dataset.importers import (
     Recording,
     RecordingFormatError,
     load,

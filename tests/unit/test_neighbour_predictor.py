@@ -8,8 +8,8 @@ import pytest
 pytest.importorskip("torch")
 
 from swarmrt.config import load_config  # noqa: E402
-from swarmrt.inprocess import run_inprocess  # noqa: E402
 from swarmrt.predictor import ConstantVelocityPredictor, make_predictor  # noqa: E402
+from swarmrt.run.inprocess import run_inprocess  # noqa: E402
 
 CKPT = str(resources.files("swarmrt.predictor").joinpath("checkpoints", "ours.pt"))
 

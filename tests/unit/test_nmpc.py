@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from sim.scenarios import FormationReference, Hover, polygon_offsets
 from sim.world import World
 from swarmrt.dynamics import PointMassParams, step_np
 from swarmrt.neighbours import NeighbourInput
 from swarmrt.nmpc import NmpcConfig, NmpcController
 from swarmrt.nmpc.loop import run_loop
 from swarmrt.nmpc.solvers import SolveOutput
+from swarmrt.scenarios import FormationReference, Hover, polygon_offsets
 from swarmrt.trajectory import Trajectory4D
 
 

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 import yaml
 
-from sim.scenarios import SCENARIOS, Wander, make_scenario
 from swarmrt.config import RunConfig, dump_config, load_config
 from swarmrt.dataset.paper import (
     PAPER_TABLE,
@@ -26,6 +25,7 @@ from swarmrt.dataset.paper import (
     run_paper_scenario,
 )
 from swarmrt.dataset.stats import compare_to_paper
+from swarmrt.scenarios import SCENARIOS, Wander, make_scenario
 
 
 def _kappa_speed(w: Wander, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

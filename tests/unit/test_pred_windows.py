@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from swarmrt.dataset.io import MANIFEST, frame_columns, sha256
-from swarmrt.importers import Recording
+from swarmrt.dataformat import MANIFEST, frame_columns, sha256
+from swarmrt.dataset.importers import Recording
 from swarmrt.predictor.windows import (
     Windows,
     concat_windows,

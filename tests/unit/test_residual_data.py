@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from swarmrt.dataset.io import ControlLog, Dataset, Frames
+from swarmrt.dataformat import ControlLog, Dataset, Frames
 from swarmrt.residual import ZeroResidual, make_residual
 from swarmrt.residual.data import (
     dataset_hash,

@@ -1,4 +1,4 @@
-"""Tests for swarmrt.runlog: the run folder and the ticks.csv round trip."""
+"""Tests for swarmrt.run.runlog: the run folder and the ticks.csv round trip."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from swarmrt.metrics import run_metrics
-from swarmrt.runlog import read_ticks_csv, write_run_folder, write_ticks_csv
+from swarmrt.run.runlog import read_ticks_csv, write_run_folder, write_ticks_csv
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""Tests for sim.scenarios: layouts, centre trajectories, swap maneuver, registry."""
+"""Tests for swarmrt.scenarios: layouts, centre trajectories, swap maneuver, registry."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from sim.scenarios import (
+from swarmrt.scenarios import (
     SCENARIOS,
     Circle,
     FormationReference,

@@ -3,7 +3,7 @@ import json
 import numpy as np
 
 from swarmrt.config import load_config
-from swarmrt.supervisor import Supervisor
+from swarmrt.run.supervisor import Supervisor
 
 
 def test_supervisor_writes_metrics_even_without_any_tick(tmp_path):

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.disturbances import DisturbanceConfig
 from sim.world import SensorNoiseConfig, World
+from swarmrt.config.disturbances import DisturbanceConfig
 from swarmrt.dynamics import PointMassParams, step_np
 
 P = PointMassParams(mass=1.4, g0=9.81)

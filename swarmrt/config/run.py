@@ -15,11 +15,11 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from sim.disturbances import DisturbanceConfig
-from sim.scenarios import SCENARIOS, Scenario, make_scenario
+from swarmrt.config.disturbances import DisturbanceConfig
 from swarmrt.linkemu import LinkConfig
 from swarmrt.nmpc.config import NmpcConfig
 from swarmrt.residual import NO_CHECKPOINT, shipped_checkpoint
+from swarmrt.scenarios import SCENARIOS, Scenario, make_scenario
 
 
 class ConfigError(ValueError):
@@ -31,7 +31,7 @@ class _Strict(BaseModel):
 
 
 class ScenarioConfig(_Strict):
-    """Named scenario from :data:`sim.scenarios.SCENARIOS` and keyword overrides of its factory."""
+    """Named scenario from :data:`swarmrt.scenarios.SCENARIOS` and keyword overrides of its factory."""
 
     name: str = "triangle-circle"
     params: dict[str, float | int] = {}

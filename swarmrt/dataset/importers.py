@@ -336,7 +336,7 @@ def load(path: str | Path) -> Recording:
 
 def load_swarmrt_dataset(root: str | Path, scenario: str) -> Recording:
     """One scenario of a dataset written by ``swarmrt dataset generate`` (10 Hz frames), as a Recording."""
-    from swarmrt.dataset.io import Dataset, DatasetError
+    from swarmrt.dataformat import Dataset, DatasetError
 
     try:
         ds = Dataset(root)

@@ -21,8 +21,8 @@ from swarmrt.bus import Bus
 from swarmrt.config import RunConfig
 from swarmrt.metrics import LiveMetrics
 from swarmrt.procargs import ProcessArgs, Stop, add_common, die_with_parent, resolve
-from swarmrt.report import assemble, formation_metrics
-from swarmrt.runlog import write_run_folder
+from swarmrt.run.report import assemble, formation_metrics
+from swarmrt.run.runlog import write_run_folder
 
 
 class Supervisor:
@@ -169,7 +169,9 @@ def main(pa: ProcessArgs, out: Path) -> int:
 
 if __name__ == "__main__":
     die_with_parent()
-    parser = argparse.ArgumentParser(prog="python -m swarmrt.supervisor", description="swarmrt supervisor")
+    parser = argparse.ArgumentParser(
+        prog="python -m swarmrt.run.supervisor", description="swarmrt supervisor"
+    )
     add_common(parser)
     parser.add_argument("--out", type=Path, required=True, help="run folder to write")
     ns = parser.parse_args()

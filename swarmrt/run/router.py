@@ -1,4 +1,4 @@
-"""Ground-station zenoh router: ``python -m swarmrt.router --zenoh-config deploy/zenoh/router.json5``.
+"""Ground-station zenoh router: ``python -m swarmrt.run.router --zenoh-config deploy/zenoh/router.json5``.
 
 A Python zenoh session opened in ``mode: "router"`` routes for the drones' client sessions (no ``zenohd``
 is needed). The process declares the liveliness token ``keys.alive(swarm, "router", "router")`` so any
@@ -48,7 +48,8 @@ def main(bus_cfg: BusConfig, swarm: str = "default", poll_s: float = 0.1) -> int
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(
-        prog="python -m swarmrt.router", description="ground-station zenoh router for a swarmrt deployment"
+        prog="python -m swarmrt.run.router",
+        description="ground-station zenoh router for a swarmrt deployment",
     )
     parser.add_argument("--zenoh-config", default=None, help="router JSON5 (e.g. deploy/zenoh/router.json5)")
     parser.add_argument("--listen", action="append", default=[], help="endpoint, e.g. tcp/0.0.0.0:7447")

@@ -1,6 +1,6 @@
 """``swarmrt run`` / ``swarmrt demo``: start the sim, M agents and the supervisor as separate OS processes.
 
-Each child is ``python -m sim|agents|swarmrt.supervisor`` (fork+exec, never a bare fork after zenoh is
+Each child is ``python -m sim|agents|swarmrt.run.supervisor`` (fork+exec, never a bare fork after zenoh is
 loaded), with its own zenoh peer session on loopback: multicast scouting off, each listening on its own
 port and connecting to every process started before it. Logs go to ``OUT/logs/<name>.log``. A child
 that exits non-zero fails the run: the launcher names it, prints the tail of its log and stops the rest.
@@ -93,7 +93,13 @@ class Launcher:
             else free_ports(M + 2)
         )
         self._spawn(
-            "supervisor", "supervisor", "swarmrt.supervisor", ["--out", str(self.out)], ports[0], [], cfg_path
+            "supervisor",
+            "supervisor",
+            "swarmrt.run.supervisor",
+            ["--out", str(self.out)],
+            ports[0],
+            [],
+            cfg_path,
         )
         for i in range(M):
             self._spawn(

@@ -31,13 +31,14 @@ from swarmrt.predictor.methods import (
     CKPT_DIR,
     classical_methods,
     gflops,
-    load_checkpoint_specs,  # noqa: F401 (re-export; used by swarmrt.bench.predict)
+    load_checkpoint_specs,
     n_samples,
     order_key,
     scene_specs,
     shipped_specs,
 )
 from swarmrt.predictor.metrics import per_agent, protocol
+from swarmrt.predictor.timing import measure
 from swarmrt.predictor.windows import Windows, concat_windows, windows_from_dataset
 
 ETH_SCENES = ("eth", "hotel", "univ", "zara1", "zara2")
@@ -46,8 +47,6 @@ _CACHE: dict = {}
 
 def latency_ms(method, rate_hz: float, agents: int = 70, repeats: int = 30) -> float:
     """Median forward-pass time [ms] for one scene of ``agents`` x 8 x 3 (``swarmrt bench predict``'s protocol)."""
-    from swarmrt.bench.predict import measure
-
     return measure(method, agents, repeats, rate_hz)["median"]
 
 
@@ -55,8 +54,6 @@ def _cost(name: str, method, rate_hz: float, samples: int) -> tuple[float, float
     """(latency ms, GFLOPs) of one 70-agent scene, cached per method / protocol / rate."""
     key = (name, id(method), samples, rate_hz)
     if key not in _CACHE:
-        from swarmrt.bench.predict import measure
-
         lat = measure(method, 70, 30, rate_hz, samples=samples)["median"]
         _CACHE[key] = (lat, gflops(method, 70, rate_hz, samples))
     return _CACHE[key]
@@ -121,7 +118,7 @@ def _evaluate(windows: dict[str, Windows], methods: dict, samples: int = 20, sce
 def collect(data: Path | None, real: Path | None, stride_real: int = 1) -> dict[str, Windows]:
     out: dict[str, Windows] = {}
     if data is not None:
-        from swarmrt.dataset.io import Dataset
+        from swarmrt.dataformat import Dataset
 
         names = Dataset(data).scenarios
         parts = {n: windows_from_dataset(data, n, "test") for n in names}
@@ -137,7 +134,7 @@ def collect(data: Path | None, real: Path | None, stride_real: int = 1) -> dict[
                 )
         uzh = sorted((real / "uzh_fpv_10hz").glob("*_davis_*"))
         if uzh:
-            from swarmrt.importers import load_pose_csv
+            from swarmrt.dataset.importers import load_pose_csv
 
             out["uzh_fpv"] = concat_windows(
                 [windows_from_recording(load_pose_csv(p), 8, 12, stride_real) for p in uzh]
