@@ -95,7 +95,6 @@ class DroneAgent:
         self.last: TickOutput | None = None
         self.last_delta: np.ndarray | None = None  # (T, 3) residual forecast of the last tick, None = zero
         self.deadline_misses = 0
-        self._grid = cfg.nmpc.dt * np.arange(cfg.nmpc.horizon + 1)
 
     def _load_residual(self, cfg: RunConfig):
         """This UAV's residual model; with ``agent.residual_fallback`` a missing torch/checkpoint flies nominal."""
@@ -133,7 +132,7 @@ class DroneAgent:
 
     def reference(self, t: float) -> np.ndarray:
         """x_ref (N+1, 6) on ``t + k dt`` for the current mode."""
-        times = t + self._grid
+        times = t + self.ctrl.grid
         if self._hold is None:
             return self.scenario.reference.ref(self.uav, times)
         t0, p0 = self._hold
@@ -150,29 +149,35 @@ class DroneAgent:
         t = state.t
         x0 = np.array([*state.pos, *state.vel], dtype=float)
         self.inbox.release(t)
-        nbrs = self.inbox.neighbour_inputs(t, self.d_ref, self.predictor)
+        nbrs = self.inbox.neighbour_inputs(t, self.d_ref, self.predictor, self.cfg.nmpc.stale_after)
         delta, spread = self.feed.forecast(state.k, t, x0[:3], x0[3:], self.ctrl.previous)
         res = self.ctrl.step(t, x0, self.reference(t), nbrs, delta, spread)
         self.feed.applied(state.k, res.u0)
         self.last_delta = delta
-        cmd = Command(
-            header=Header(src=self.src, seq=state.k, stamp=t),
+        u0 = res.u0
+        if not np.all(np.isfinite(u0)):  # never happens with the shipped solvers; never send it if it does
+            u0, res.status = self.ctrl.params.hover_force(), "bad_output"
+        # outgoing messages are built without validation: their content is ours and finite (checked here),
+        # and every receiver validates at decode; validating here cost ~0.1 ms a tick (17 x 2 Vec3s)
+        hdr = Header.model_construct(src=self.src, seq=state.k, stamp=t)
+        cmd = Command.model_construct(
+            header=hdr,
             uav=self.uav,
             k=state.k,
             t=t,
-            force=tuple(float(v) for v in res.u0),
+            force=(float(u0[0]), float(u0[1]), float(u0[2])),
             status=res.status[:32],
             solve_ms=float(res.solve_ms),
         )
         plan = None
         if np.all(np.isfinite(res.x_plan)):
-            plan = PlanBroadcast.from_arrays(
-                Header(src=self.src, seq=state.k, stamp=t),
-                self.uav,
-                t,
-                self.cfg.nmpc.dt,
-                res.x_plan[:, :3],
-                res.x_plan[:, 3:6],
+            plan = PlanBroadcast.model_construct(
+                header=hdr,
+                uav=self.uav,
+                t0=t,
+                dt=self.cfg.nmpc.dt,
+                pos=res.x_plan[:, :3].tolist(),
+                vel=res.x_plan[:, 3:6].tolist(),
             )
         ms = 1e3 * (time.perf_counter() - tic)
         self.tick_ms.append(ms)

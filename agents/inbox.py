@@ -6,6 +6,10 @@ inbox first *offers* to the link emulator every queued plan stamped at least hal
 same plans however the processes interleave), then *releases* what the emulator lets through by ``t``.
 The newest released plan per neighbour is the one the controller uses; the plans' first samples form the
 neighbour's observed history for the predictor.
+
+A plan is turned into arrays once, when it is released (it was validated once, at decode); the neighbour
+predictor runs only for a neighbour whose newest plan is stale, and its whole forecast becomes that
+neighbour's trajectory over the horizon (held still ``MAX_EXTRAPOLATION_S`` after the last plan).
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import numpy as np
 from bus_schemas import PlanBroadcast
 from swarmrt.linkemu import LinkTable
 from swarmrt.neighbours import NeighbourInput
+from swarmrt.predictor import NeighbourPredictor
 from swarmrt.trajectory import Trajectory4D
 
 KIND = "PlanBroadcast"
@@ -30,12 +35,15 @@ class PlanInbox:
         self.me, self.neighbours, self.links, self.dt = me, list(neighbours), links, dt
         self._queue: dict[int, deque[PlanBroadcast]] = {j: deque() for j in self.neighbours}
         self.latest: dict[int, PlanBroadcast] = {}
+        self.plans: dict[int, Trajectory4D] = {}  # the newest released plan per neighbour, as arrays
         self.history: dict[int, deque[tuple[float, np.ndarray]]] = {
             j: deque(maxlen=HISTORY) for j in neighbours
         }
         self.max_seq: dict[int, int] = {}
         self.received: dict[int, int] = {j: 0 for j in self.neighbours}
         self.ignored = 0  # plans from UAVs that are not our neighbours, or duplicates
+        self.forecasts = 0  # neighbour-ticks flown on the predictor's forecast (stale plan)
+        self._links = {j: links.get(str(j), str(me), KIND) for j in self.neighbours}
 
     def put(self, msg: PlanBroadcast) -> None:
         """A plan arrived from the bus (or the in-process router)."""
@@ -55,37 +63,46 @@ class PlanInbox:
         """Pass due plans through the link emulators; keep the newest delivered per neighbour."""
         cutoff = t - 0.5 * self.dt
         for j, q in self._queue.items():
-            link = self.links.get(str(j), str(self.me), KIND)
+            link = self._links[j]
             while q and q[0].header.stamp <= cutoff:
                 m = q.popleft()
                 link.offer(m, m.header.stamp, t)
+            newest = None
             for m in link.release(t + 1e-9):  # 1 ns: stamp + delay that lands on a tick counts as due
                 if j not in self.latest or m.t0 > self.latest[j].t0:
-                    self.latest[j] = m
-                    self.history[j].append((m.t0, np.asarray(m.pos[0], dtype=float)))
+                    self.latest[j] = newest = m
+                    self.history[j].append((m.t0, m.pos[0]))
+            if newest is not None:
+                pos = np.array(newest.pos, dtype=np.float64)
+                self.plans[j] = Trajectory4D.uniform(newest.t0, newest.dt, pos, np.array(newest.vel))
 
-    def neighbour_inputs(self, t: float, d_ref: np.ndarray, predictor) -> list[NeighbourInput]:
-        """One :class:`NeighbourInput` per neighbour heard from: its latest plan and, as last known
-        position, the predictor's forecast at ``t`` from the plans' first samples (extrapolated at most
-        ``MAX_EXTRAPOLATION_S`` past the last one)."""
+    def neighbour_inputs(
+        self, t: float, d_ref: np.ndarray, predictor: NeighbourPredictor, stale_after: float
+    ) -> list[NeighbourInput]:
+        """One :class:`NeighbourInput` per neighbour heard from: its newest plan and, where that plan is
+        stale (``t - t0 > stale_after``, the controller's rule), the predictor's forecast from the plans'
+        first samples, held still ``MAX_EXTRAPOLATION_S`` after the last one. d_ref (M, M) [m]."""
         out = []
+        row = d_ref[self.me]
         for j in self.neighbours:
-            m = self.latest.get(j)
-            if m is None:
+            plan = self.plans.get(j)
+            if plan is None:
                 continue
-            tt, pos, vel = m.to_arrays()
-            hist = self.history[j]
-            t_hist = np.array([h[0] for h in hist])
-            t_query = min(t, t_hist[-1] + MAX_EXTRAPOLATION_S)
-            last = predictor.predict(t_hist, np.stack([h[1] for h in hist]), np.array([t_query]))[0]
-            d = float(d_ref[self.me, j])
-            out.append(NeighbourInput(j, Trajectory4D(tt, pos, vel), d if d > 0 else None, last, t))
+            d = float(row[j])
+            nb = NeighbourInput(j, plan, d if d > 0 else None, None, t)
+            if t - float(plan.t[0]) > stale_after:
+                hist = self.history[j]
+                t_hist = np.array([h[0] for h in hist])
+                nb.forecast = predictor.forecast(t_hist, np.array([h[1] for h in hist], dtype=float))
+                nb.forecast_until = float(t_hist[-1]) + MAX_EXTRAPOLATION_S
+                self.forecasts += 1
+            out.append(nb)
         return out
 
     @property
     def dropped_injected(self) -> int:
         """Plans dropped by the link emulators so far, all neighbours."""
-        return sum(self.links.get(str(j), str(self.me), KIND).stats.dropped_injected for j in self.neighbours)
+        return sum(link.stats.dropped_injected for link in self._links.values())
 
     def link_stats(self) -> dict[str, dict]:
         """Per incoming link ``"j->me"``: sent (by sequence numbers), received, delivered, injected drops,

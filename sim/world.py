@@ -32,7 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from sim.disturbances import Disturbances
 from swarmrt.config.disturbances import DisturbanceConfig
-from swarmrt.dynamics import PointMassParams, step_np
+from swarmrt.dynamics import PointMassParams, mean_acceleration, observed_residual, step_np, zoh_step
 
 
 class SensorNoiseConfig(BaseModel):
@@ -149,11 +149,6 @@ class World:
         k4 = f(t + h, x + h * k3)
         return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
-    @staticmethod
-    def _zoh(x: np.ndarray, a: np.ndarray, h: float) -> np.ndarray:
-        p, v = x[:, 0:3], x[:, 3:6]
-        return np.concatenate([p + v * h + 0.5 * h * h * a, v + a * h], axis=1)
-
     def step(self, u: np.ndarray) -> None:
         """Advance one control period with ``u`` (M, 3) [N] held; updates state, acc, residual, t, k."""
         u = np.asarray(u, dtype=float)
@@ -168,7 +163,7 @@ class World:
             for _ in range(self.substeps):
                 dist.advance(h)
         elif dist.constant_over_tick:
-            x = self._zoh(x, self._accel(t, x, u), self.dt)
+            x = zoh_step(x, self._accel(t, x, u), self.dt)
             for _ in range(self.substeps):
                 dist.advance(h)
         else:
@@ -177,9 +172,8 @@ class World:
                 dist.advance(h)
         self._x = x
         self._k += 1
-        self._acc = (x[:, 3:6] - v0) / self.dt
-        m_bar = self.params.mass
-        self._residual = u + m_bar * self.params.gravity - m_bar * self._acc
+        self._acc = mean_acceleration(v0, x[:, 3:6], self.dt)
+        self._residual = observed_residual(u, self._acc, self.params.mass, self.params.gravity)
         self._measured = self._measure()
 
     def _measure(self) -> np.ndarray:

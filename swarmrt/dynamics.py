@@ -12,7 +12,12 @@ Model (world frame ENU, z up, SI units)::
   nominal DNMPC. Sign convention as in the paper: ``m_bar p'' = u - delta`` (plus gravity).
 
 Discretisation is the exact zero-order hold: with ``u`` and ``delta`` constant over ``dt`` the acceleration is
-constant, so ``p+ = p + v dt + a dt^2/2`` and ``v+ = v + a dt`` hold exactly.
+constant, so ``p+ = p + v dt + a dt^2/2`` and ``v+ = v + a dt`` hold exactly (:func:`zoh_step`).
+
+The *observed* residual over one period (what the simulator reports, what datasets store and what the
+residual models learn) inverts the model with the period's mean acceleration ``a = (v_{k+1} - v_k) / dt``
+(:func:`mean_acceleration`): ``Delta = u + m_bar g - m_bar a`` (:func:`observed_residual`). This module is
+the one place both are written.
 """
 
 from __future__ import annotations
@@ -90,14 +95,30 @@ def f_cont_np(params: PointMassParams, x: np.ndarray, u: np.ndarray, delta: np.n
     return np.concatenate([x[..., 3:6], accel_np(params, u, delta)], axis=-1)
 
 
+def zoh_step(x: np.ndarray, a: np.ndarray, dt: float) -> np.ndarray:
+    """Exact ZOH step of the double integrator under constant acceleration: x (..., 6), a (..., 3) -> x+."""
+    p, v = x[..., 0:3], x[..., 3:6]
+    return np.concatenate([p + v * dt + 0.5 * dt * dt * a, v + a * dt], axis=-1)
+
+
 def step_np(
     params: PointMassParams, x: np.ndarray, u: np.ndarray, delta: np.ndarray, dt: float
 ) -> np.ndarray:
     """Exact ZOH step: x (..., 6), u (..., 3), delta (..., 3) -> x+ (..., 6)."""
-    x = np.asarray(x, dtype=float)
-    a = accel_np(params, u, delta)
-    p, v = x[..., 0:3], x[..., 3:6]
-    return np.concatenate([p + v * dt + 0.5 * dt * dt * a, v + a * dt], axis=-1)
+    return zoh_step(np.asarray(x, dtype=float), accel_np(params, u, delta), dt)
+
+
+def mean_acceleration(v0: np.ndarray, v1: np.ndarray, dt: float) -> np.ndarray:
+    """Mean acceleration (..., 3) [m/s^2] over a period: ``(v1 - v0) / dt`` for velocities (..., 3) [m/s]."""
+    return (np.asarray(v1, dtype=float) - np.asarray(v0, dtype=float)) / float(dt)
+
+
+def observed_residual(u: np.ndarray, acc: np.ndarray, mass: float, gravity: float | np.ndarray) -> np.ndarray:
+    """Observed residual Delta (..., 3) [N] = ``u + m_bar g - m_bar a`` (paper eq. 5 solved for Delta) for
+    force u (..., 3) [N] and mean acceleration acc (..., 3) [m/s^2]; ``gravity`` is the vector g (3,) or g0."""
+    g = np.asarray(gravity, dtype=float)
+    g = np.array([0.0, 0.0, -float(g)]) if g.ndim == 0 else g.reshape(3)
+    return np.asarray(u, dtype=float) + float(mass) * g - float(mass) * np.asarray(acc, dtype=float)
 
 
 # ---------------------------------------------------------------- CasADi

@@ -5,10 +5,12 @@ absolute time ``t0 + k dt``). UAV i samples it on its own horizon grid ``t + k d
 arrives late is shifted by exactly its age; past the plan's end it is extrapolated at constant velocity.
 
 Staleness rule (documented fallback): a plan is *fresh* while ``t - plan.t[0] <= stale_after``. Without a
-fresh plan the controller uses the neighbour's **last known position held constant** over the horizon
-(from ``last_pos`` if given, else the plan's position at ``t``), switches the formation term for that
-neighbour off (never chase a ghost) and widens the separation distance to ``d_min + sep_margin +
-stale_margin``. A plan with NaN/inf is rejected the same way and counted in ``NeighbourInput.rejected``.
+fresh plan the controller uses, in this order, the neighbour predictor's **forecast** (``forecast``, a
+trajectory from the neighbour's observed history, sampled on the horizon grid and held still after
+``forecast_until``), else the neighbour's **last known position held constant** over the horizon (from
+``last_pos`` if given, else the plan's position at ``t``); it switches the formation term for that neighbour
+off (never chase a ghost) and widens the separation distance to ``d_min + sep_margin + stale_margin``. A
+plan with NaN/inf is rejected the same way and counted in ``NeighbourInput.rejected``.
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ class NeighbourInput:
     ``plan``: latest received plan or None. ``last_pos`` (3,) [m] and ``last_t`` [s]: last known position
     (e.g. from a state message or the first sample of the last plan), optional. ``d_ref`` [m]: desired
     distance to j (paper's d_ref_ij), or None if j is not a formation partner (separation only).
+    ``forecast``: the neighbour predictor's trajectory, given only when the plan is stale (the only case it
+    is used); ``forecast_until`` [s]: the forecast is held still after this time.
     """
 
     uav: int
@@ -34,6 +38,8 @@ class NeighbourInput:
     d_ref: float | None = None
     last_pos: np.ndarray | None = None
     last_t: float | None = None
+    forecast: Trajectory4D | None = None
+    forecast_until: float | None = None
 
 
 @dataclass
@@ -58,9 +64,12 @@ def align_neighbour(
     sep_margin: float,
     stale_after: float,
     stale_margin: float,
+    grid: np.ndarray | None = None,
 ) -> AlignedNeighbour | None:
-    """Samples neighbour ``nb`` on ``t + k dt``, k = 0..horizon. None if nothing at all is known about it."""
-    grid = t + dt * np.arange(horizon + 1)
+    """Samples neighbour ``nb`` on ``grid`` = ``t + k dt``, k = 0..horizon (built here if not given).
+    None if nothing at all is known about it."""
+    if grid is None:
+        grid = t + dt * np.arange(horizon + 1)
     plan, rejected = nb.plan, False
     if plan is not None and not plan.is_finite():
         plan, rejected = None, True
@@ -73,6 +82,16 @@ def align_neighbour(
             d_min + sep_margin,
             nb.d_ref is not None,
             stale=False,
+            rejected=rejected,
+        )
+    if nb.forecast is not None and nb.forecast.is_finite():
+        return AlignedNeighbour(
+            nb.uav,
+            nb.forecast.sample(grid, nb.forecast_until),
+            d_ref,
+            d_min + sep_margin + stale_margin,
+            formation=False,
+            stale=True,
             rejected=rejected,
         )
     last = None
@@ -97,3 +116,75 @@ def select_slots(aligned: list[AlignedNeighbour], p_i: np.ndarray, slots: int) -
     """The ``slots`` neighbours closest to own position ``p_i`` (3,) at k=0; formation partners first on ties."""
     order = sorted(aligned, key=lambda a: (float(np.linalg.norm(a.pos[0] - p_i)), not a.formation))
     return order[:slots]
+
+
+def align_neighbours(
+    nbs: list[NeighbourInput],
+    t: float,
+    grid: np.ndarray,
+    d_min: float,
+    sep_margin: float,
+    stale_after: float,
+    stale_margin: float,
+) -> list[AlignedNeighbour]:
+    """:func:`align_neighbour` for every input (those with nothing known left out), ``grid`` (N+1,) = t + k dt.
+
+    Fresh plans on a uniform grid (every plan off the bus, :meth:`Trajectory4D.uniform`) of one length and
+    spacing are sampled together in one vectorised pass, the same arithmetic as
+    :meth:`Trajectory4D.sample`: per neighbour, the generic path cost ~30 us of numpy call overhead, ~0.2 ms
+    of a 6-neighbour tick. The rest (stale, forecast, generic or mixed plans) goes one by one.
+    """
+    out: list[AlignedNeighbour | None] = [None] * len(nbs)
+    batch: list[int] = []
+    shape = None
+    for n, nb in enumerate(nbs):
+        p = nb.plan
+        if p is not None and p.dt is not None and t - float(p.t[0]) <= stale_after:
+            key = (p.pos.shape[0], p.dt, p.vel is not None)
+            if shape is None or key == shape:
+                shape = key
+                batch.append(n)
+                continue
+        out[n] = align_neighbour(
+            nb, t, 0.0, grid.size - 1, d_min, sep_margin, stale_after, stale_margin, grid
+        )
+    if batch:
+        plans = [nbs[n].plan for n in batch]
+        pos = np.stack([p.pos for p in plans])  # (B, T, 3)
+        if np.all(np.isfinite(pos)):
+            t0 = np.array([float(p.t[0]) for p in plans])
+            samples = _sample_batch(pos, plans, t0, grid)
+            for b, n in enumerate(batch):
+                nb = nbs[n]
+                d_ref = float(nb.d_ref) if nb.d_ref is not None else 0.0
+                out[n] = AlignedNeighbour(
+                    nb.uav, samples[b], d_ref, d_min + sep_margin, nb.d_ref is not None, stale=False
+                )
+        else:  # a bad plan among them: the one-by-one path rejects it and counts it
+            for n in batch:
+                out[n] = align_neighbour(
+                    nbs[n], t, 0.0, grid.size - 1, d_min, sep_margin, stale_after, stale_margin, grid
+                )
+    return [a for a in out if a is not None]
+
+
+def _sample_batch(pos: np.ndarray, plans: list[Trajectory4D], t0: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """Positions (B, K, 3) of B uniform plans pos (B, T, 3) starting at t0 (B,) on times grid (K,)."""
+    B, T, _ = pos.shape
+    dt = plans[0].dt
+    if T == 1:
+        out = np.repeat(pos, grid.size, axis=1)
+    else:
+        s = np.clip((grid[None, :] - t0[:, None]) / dt, 0.0, T - 1.0)  # (B, K)
+        i = np.minimum(s.astype(np.intp), T - 2)
+        w = (s - i)[..., None]
+        rows = np.arange(B)[:, None]
+        out = pos[rows, i] * (1.0 - w) + pos[rows, i + 1] * w
+    t_end = np.array([float(p.t[-1]) for p in plans])
+    beyond = grid[None, :] > t_end[:, None]
+    if np.any(beyond):
+        v_end = np.stack([p.end_velocity() for p in plans])  # (B, 3)
+        for b in np.flatnonzero(beyond.any(axis=1)):
+            m = beyond[b]
+            out[b, m] = pos[b, -1] + np.outer(grid[m] - t_end[b], v_end[b])
+    return out

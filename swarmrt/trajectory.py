@@ -8,6 +8,11 @@ velocities ``vel`` (shape ``(T, 3)``, m/s) make the extrapolation use the plan's
 shifted by exactly its age. Inside ``[t[0], t[-1]]`` it interpolates linearly; past the end it extrapolates at
 constant velocity (the last ``vel`` sample, or the finite difference of the last two samples); before the
 start it holds the first sample (a plan from the future only happens with clock skew).
+
+Plans on a uniform grid ``t0 + k dt`` (every plan on the bus) are built with :meth:`Trajectory4D.uniform`,
+which skips the checks (the message was validated once, at decode) and samples by index arithmetic instead of
+a search: the agent samples every neighbour's plan every tick, and the generic path (three ``np.interp``
+calls, the constructor's checks) was a third of the neighbour handling's CPU in a 6-neighbour tick.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ class Trajectory4D:
     t: np.ndarray  # (T,) absolute time [s]
     pos: np.ndarray  # (T, 3) [m]
     vel: np.ndarray | None = None  # (T, 3) [m/s] or None
+    dt: float | None = None  # grid spacing [s] when t = t[0] + k dt (set by ``uniform``), else None
 
     def __post_init__(self) -> None:
         t = np.asarray(self.t, dtype=float).reshape(-1)
@@ -40,6 +46,19 @@ class Trajectory4D:
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "pos", pos)
         object.__setattr__(self, "vel", vel)
+        if self.dt is not None and not (np.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"Trajectory4D.dt must be > 0, got {self.dt}")
+
+    @classmethod
+    def uniform(cls, t0: float, dt: float, pos: np.ndarray, vel: np.ndarray | None = None) -> Trajectory4D:
+        """Trusted uniform grid ``t = t0 + k dt``: pos (T, 3) float64, vel (T, 3) or None, dt > 0, all finite,
+        as guaranteed by a decoded ``PlanBroadcast``; no checks, no copies."""
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "t", t0 + dt * np.arange(pos.shape[0]))
+        object.__setattr__(obj, "pos", pos)
+        object.__setattr__(obj, "vel", vel)
+        object.__setattr__(obj, "dt", float(dt))
+        return obj
 
     @classmethod
     def from_grid(cls, t0: float, dt: float, pos: np.ndarray, vel: np.ndarray | None = None) -> Trajectory4D:
@@ -63,12 +82,33 @@ class Trajectory4D:
             return (self.pos[-1] - self.pos[-2]) / (self.t[-1] - self.t[-2])
         return np.zeros(3)
 
-    def sample(self, times: np.ndarray) -> np.ndarray:
-        """Positions (K, 3) at absolute times ``times`` (K,)."""
+    def sample(self, times: np.ndarray, hold_after: float | None = None) -> np.ndarray:
+        """Positions (K, 3) at absolute times ``times`` (K,); with ``hold_after`` [s] every time later than it
+        is sampled at ``hold_after`` (the trajectory stops moving there)."""
         times = np.asarray(times, dtype=float).reshape(-1)
+        if hold_after is not None:
+            times = np.minimum(times, hold_after)
+        if self.dt is not None:
+            return self._sample_uniform(times)
         out = np.empty((times.shape[0], 3))
         for a in range(3):
             out[:, a] = np.interp(times, self.t, self.pos[:, a])
+        beyond = times > self.t[-1]
+        if np.any(beyond):
+            out[beyond] = self.pos[-1] + np.outer(times[beyond] - self.t[-1], self.end_velocity())
+        return out
+
+    def _sample_uniform(self, times: np.ndarray) -> np.ndarray:
+        """:meth:`sample` on the uniform grid: the same piecewise-linear interpolation, hold before the start and
+        constant-velocity extrapolation past the end, by index arithmetic."""
+        t0, n = float(self.t[0]), self.pos.shape[0]
+        if n == 1:
+            out = np.repeat(self.pos, times.shape[0], axis=0)
+        else:
+            s = np.clip((times - t0) / self.dt, 0.0, n - 1.0)
+            i = np.minimum(s.astype(np.intp), n - 2)
+            w = (s - i)[:, None]
+            out = self.pos[i] * (1.0 - w) + self.pos[i + 1] * w
         beyond = times > self.t[-1]
         if np.any(beyond):
             out[beyond] = self.pos[-1] + np.outer(times[beyond] - self.t[-1], self.end_velocity())

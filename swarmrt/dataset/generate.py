@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmrt.dataformat import CONTROL_COLUMNS, DATASET_SCHEMA, MANIFEST, frame_columns, sha256
+from swarmrt.dynamics import mean_acceleration
 from swarmrt.fileio import atomic_write_json, atomic_write_text
 
 FRAME_RATE_HZ = 10.0
@@ -80,7 +81,7 @@ def generate_scenario(name: str, seed: int, out: str, max_frames: int | None = N
     atomic_write_text(f_path, _csv_text(frame_columns(M), frame_rows))
     # control-rate log: mean acceleration over each tick and the simulator's Delta for the same tick; the
     # last tick is left out (its end velocity is not in the record)
-    acc = (rec.vel[1:] - rec.vel[:-1]) / dt
+    acc = mean_acceleration(rec.vel[:-1], rec.vel[1:], dt)
     K = min(len(rec.t) - 1, int(round(n_frames / (FRAME_RATE_HZ * dt))))
     ctrl_rows = (
         [repr(float(rec.t[k])), str(k), str(i)]

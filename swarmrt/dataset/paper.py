@@ -29,6 +29,7 @@ from swarmrt.config import RunConfig
 from swarmrt.dataset.annotate import swarm_annotations
 from swarmrt.dataset.stats import scenario_stats
 from swarmrt.dataset.table2 import PAPER_TABLE
+from swarmrt.dynamics import mean_acceleration
 
 FRAME_RATE_HZ = 10.0
 
@@ -202,7 +203,7 @@ def record_frames(rec: Any, rate_hz: float = FRAME_RATE_HZ, n_frames: int | None
     if abs(step * dt * rate_hz - 1.0) > 1e-6:
         raise ValueError(f"frame rate {rate_hz} Hz is not a divisor of the control rate {1 / dt:.6g} Hz")
     acc_c = np.empty_like(vel_c)
-    acc_c[:-1] = (vel_c[1:] - vel_c[:-1]) / dt
+    acc_c[:-1] = mean_acceleration(vel_c[:-1], vel_c[1:], dt)
     acc_c[-1] = acc_c[-2]
     idx = np.arange(0, t.size, step)[:n_frames]
     return Frames(t[idx], np.asarray(rec.pos, dtype=float)[idx], vel_c[idx], acc_c[idx], rate_hz)

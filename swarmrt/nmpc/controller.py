@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarmrt.dynamics import NU, NX, PointMassParams, lifted_zoh
-from swarmrt.neighbours import AlignedNeighbour, NeighbourInput, align_neighbour, select_slots
+from swarmrt.neighbours import AlignedNeighbour, NeighbourInput, align_neighbours, select_slots
 from swarmrt.nmpc.config import NmpcConfig
 from swarmrt.nmpc.margin import uncertainty_margin
 from swarmrt.nmpc.problem import build_expressions, variable_bounds
@@ -69,6 +69,7 @@ class NmpcController:
         self.u_min, self.u_max = np.array(cfg.u_min), np.array(cfg.u_max)
         self.stats = ControllerStats()
         self._phi, self._gamma = lifted_zoh(cfg.dt, cfg.horizon)
+        self.grid = cfg.dt * np.arange(cfg.horizon + 1)  # (N+1,) [s] horizon offsets: stage k at t + grid[k]
         self._prev: NmpcResult | None = None
         self._w: np.ndarray | None = None
         self._lam: np.ndarray | None = None
@@ -178,14 +179,12 @@ class NmpcController:
 
     def _align(self, t, x0, neighbours) -> list[AlignedNeighbour]:
         c = self.cfg
-        aligned = []
-        for nb in neighbours:
-            a = align_neighbour(nb, t, c.dt, self.N, c.d_min, c.sep_margin, c.stale_after, c.stale_margin)
-            if a is None:
-                continue
+        aligned = align_neighbours(
+            list(neighbours), t, t + self.grid, c.d_min, c.sep_margin, c.stale_after, c.stale_margin
+        )
+        for a in aligned:
             self.stats.rejected_plans += int(a.rejected)
             self.stats.stale_neighbours += int(a.stale)
-            aligned.append(a)
         return select_slots(aligned, x0[:3], c.max_neighbours)
 
     def _params(self, x_ref, d, aligned) -> np.ndarray:

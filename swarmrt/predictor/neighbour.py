@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from swarmrt.predictor import ConstantVelocityPredictor
+from swarmrt.predictor import FORECAST_RATE_HZ, ConstantVelocityPredictor, forecast_times
+from swarmrt.trajectory import Trajectory4D
 
 
 class LearnedNeighbourPredictor:
@@ -51,3 +52,12 @@ class LearnedNeighbourPredictor:
         tf = np.concatenate([[t_last], t_last + np.arange(1, 13) / self.rate])
         pf = np.vstack([past[-1:], fut])
         return np.stack([np.interp(t_query, tf, pf[:, a]) for a in range(3)], axis=1)
+
+    def forecast(self, t_hist: np.ndarray, p_hist: np.ndarray) -> Trajectory4D:
+        """The model's 12 frames after the last observation, as a trajectory from it (CV on a short history)."""
+        t_hist = np.asarray(t_hist, float).reshape(-1)
+        tf = forecast_times(float(t_hist[-1]))
+        pos = self.predict(t_hist, p_hist, tf)
+        vel = np.vstack([np.diff(pos, axis=0) * FORECAST_RATE_HZ, np.zeros((1, 3))])
+        vel[-1] = vel[-2]
+        return Trajectory4D.uniform(float(tf[0]), 1.0 / FORECAST_RATE_HZ, pos, vel)

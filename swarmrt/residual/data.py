@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmrt.dataformat import SPLITS, ControlLog, Dataset
+from swarmrt.dynamics import mean_acceleration, observed_residual
 from swarmrt.residual.base import N_HIST, N_PLAN
 from swarmrt.residual.learned import ResidualWindows
 
@@ -122,11 +123,6 @@ def dataset_hash(path: str | Path, scenarios: list[str] | None = None) -> str:
     return h
 
 
-def _gravity(g: float | np.ndarray) -> np.ndarray:
-    g = np.asarray(g, dtype=np.float64)
-    return np.array([0.0, 0.0, -float(g)]) if g.ndim == 0 else g.reshape(3)
-
-
 def track_features(
     pos: np.ndarray,
     vel: np.ndarray,
@@ -144,10 +140,10 @@ def track_features(
         raise ValueError(
             f"pos, vel, force must be equal (K >= 2, ..., 3) arrays, got {pos.shape}, {vel.shape}, {force.shape}"
         )
-    acc = (vel[1:] - vel[:-1]) / float(dt)
+    acc = mean_acceleration(vel[:-1], vel[1:], dt)
     u = force[:-1]
     if residual is None:
-        delta = u + float(m_bar) * _gravity(g) - float(m_bar) * acc
+        delta = observed_residual(u, acc, m_bar, g)
     else:
         residual = np.asarray(residual, dtype=np.float64)
         if residual.shape != pos.shape:
