@@ -1,8 +1,10 @@
 """``DroneAgent``: one UAV's brain, without any I/O. The process wrapper (:mod:`agents.process`) and the
-in-process runner (:mod:`swarmrt.run.inprocess`) both call ``tick(state)`` once per control period.
+in-process runner (:mod:`swarmrt.run.inprocess`) both call ``tick(state)`` once per control period with the
+vehicle's :class:`~agents.vehicle.VehicleState` and send the returned :class:`~agents.vehicle.Setpoint` to the
+vehicle (:mod:`agents.vehicle`: the simulator, or an autopilot).
 
-One tick: read own state -> neighbours' latest plans (time-aligned by the controller) and predicted
-positions -> residual forecast -> NMPC step -> Command + own time-stamped plan. Neighbours are the
+One tick: own state -> neighbours' newest plans (time-aligned by the controller; the predictor's forecast
+for a stale one) -> residual forecast -> NMPC step -> Setpoint + own time-stamped plan. Neighbours are the
 ``agent.max_neighbours`` nearest UAVs in the formation layout, fixed at start, so the cost of a tick
 depends on the neighbour count, not on the swarm size.
 
@@ -20,7 +22,8 @@ import numpy as np
 
 from agents.inbox import PlanInbox
 from agents.residual_feed import ResidualFeed
-from bus_schemas import Command, DroneState, Header, PlanBroadcast
+from agents.vehicle import Setpoint, VehicleState
+from bus_schemas import Header, PlanBroadcast
 from swarmrt.config import RunConfig
 from swarmrt.dynamics import PointMassParams
 from swarmrt.linkemu import LinkTable
@@ -52,7 +55,7 @@ def warm_up(model, hover_n: float, calls: int = 3) -> None:
 
 @dataclass
 class TickOutput:
-    command: Command
+    setpoint: Setpoint
     plan: PlanBroadcast | None
     result: NmpcResult
     tick_ms: float
@@ -144,46 +147,52 @@ class DroneAgent:
         return ref
 
     # ------------------------------------------------------------------ tick
-    def tick(self, state: DroneState) -> TickOutput:
+    def tick(self, state: VehicleState) -> TickOutput:
+        """One control period from ``state``: the setpoint to send and the plan to broadcast (None when the
+        controller has no finite plan)."""
         tic, cpu0 = time.perf_counter(), time.thread_time()
         t = state.t
-        x0 = np.array([*state.pos, *state.vel], dtype=float)
+        x0 = state.x
         self.inbox.release(t)
         nbrs = self.inbox.neighbour_inputs(t, self.d_ref, self.predictor, self.cfg.nmpc.stale_after)
-        delta, spread = self.feed.forecast(state.k, t, x0[:3], x0[3:], self.ctrl.previous)
+        delta, spread = self.feed.forecast(state.k, t, state.pos, state.vel, self.ctrl.previous)
         res = self.ctrl.step(t, x0, self.reference(t), nbrs, delta, spread)
         self.feed.applied(state.k, res.u0)
         self.last_delta = delta
         u0 = res.u0
         if not np.all(np.isfinite(u0)):  # never happens with the shipped solvers; never send it if it does
             u0, res.status = self.ctrl.params.hover_force(), "bad_output"
-        # outgoing messages are built without validation: their content is ours and finite (checked here),
-        # and every receiver validates at decode; validating here cost ~0.1 ms a tick (17 x 2 Vec3s)
-        hdr = Header.model_construct(src=self.src, seq=state.k, stamp=t)
-        cmd = Command.model_construct(
-            header=hdr,
-            uav=self.uav,
-            k=state.k,
-            t=t,
-            force=(float(u0[0]), float(u0[1]), float(u0[2])),
-            status=res.status[:32],
-            solve_ms=float(res.solve_ms),
-        )
-        plan = None
-        if np.all(np.isfinite(res.x_plan)):
+        plan, finite = None, bool(np.all(np.isfinite(res.x_plan)))
+        if finite:
+            # built without validation: the content is ours and finite (checked here), and every receiver
+            # validates at decode; validating here cost ~0.1 ms a tick (17 x 2 Vec3s)
             plan = PlanBroadcast.model_construct(
-                header=hdr,
+                header=Header.model_construct(src=self.src, seq=state.k, stamp=t),
                 uav=self.uav,
                 t0=t,
                 dt=self.cfg.nmpc.dt,
                 pos=res.x_plan[:, :3].tolist(),
                 vel=res.x_plan[:, 3:6].tolist(),
             )
+        p = self.ctrl.params
+        d0 = np.zeros(3) if delta is None else np.asarray(delta[0], dtype=float)
+        nxt = res.x_plan[1] if finite else np.concatenate([state.pos, np.zeros(3)])  # no plan: hold here
+        sp = Setpoint(
+            k=state.k,
+            t=t,
+            force=u0,
+            acc=(u0 - d0) / p.mass + p.gravity,
+            pos=nxt[:3],
+            vel=nxt[3:6],
+            plan=res.x_plan,
+            status=res.status,
+            solve_ms=float(res.solve_ms),
+        )
         ms = 1e3 * (time.perf_counter() - tic)
         self.tick_ms.append(ms)
         self.tick_cpu_ms.append(1e3 * (time.thread_time() - cpu0))
         self.deadline_misses += int(ms > self.deadline_ms)
-        self.last = TickOutput(cmd, plan, res, ms)
+        self.last = TickOutput(sp, plan, res, ms)
         return self.last
 
     @property

@@ -1,7 +1,8 @@
-"""The per-UAV process: ``DroneAgent`` on the bus.
+"""The per-UAV process: ``DroneAgent`` on the bus, flying a :class:`~agents.vehicle.Vehicle`.
 
-Subscribes to its own state, its neighbours' plans, run control, mode requests and e-stop; publishes its
-plan, then its command (so a neighbour's plan for tick k is always on the wire before the sim can start
+Reads its vehicle's newest state (:class:`~agents.sim_vehicle.SimBusVehicle`: the simulator's ``DroneState``)
+and subscribes to its neighbours' plans, run control, mode requests and e-stop; publishes its plan, then sends
+the setpoint to the vehicle (so a neighbour's plan for tick k is always on the wire before the sim can start
 tick k+1), a status heartbeat every ``agent.status_every`` ticks and a final report. Callbacks never run
 Python code: every subscription is a ring channel drained in this loop.
 
@@ -19,10 +20,11 @@ import time
 import numpy as np
 
 from agents.drone import DroneAgent
+from agents.sim_vehicle import SimBusVehicle
+from agents.vehicle import Vehicle, VehicleState
 from bus_schemas import (
     AgentReport,
     AgentStatus,
-    DroneState,
     EStop,
     Header,
     LinkReport,
@@ -42,20 +44,19 @@ def _q(x: list[float], q: float) -> float | None:
 
 
 class AgentProcess:
-    def __init__(self, uav: int, cfg: RunConfig, bus: Bus) -> None:
+    def __init__(self, uav: int, cfg: RunConfig, bus: Bus, vehicle: Vehicle | None = None) -> None:
         self.uav, self.cfg, self.bus = uav, cfg, bus
         self.agent = DroneAgent(uav, cfg)
         self.swarm = cfg.swarm
+        self.vehicle = vehicle if vehicle is not None else SimBusVehicle(bus, cfg.swarm, uav)
 
     def run(self, stop=None) -> int:
-        a, bus, sw, me = self.agent, self.bus, self.swarm, self.uav
-        state_sub = bus.subscribe(keys.state(sw, me), DroneState, capacity=256)
+        a, bus, sw, me, veh = self.agent, self.bus, self.swarm, self.uav, self.vehicle
         plan_subs = [bus.subscribe(keys.plan(sw, j), PlanBroadcast, capacity=256) for j in a.neighbours]
         ctrl_sub = bus.subscribe(keys.control(sw), RunControl, capacity=8)
         mode_sub = bus.subscribe(keys.mode(sw), ModeRequest, capacity=16)
         estop_sub = bus.subscribe(keys.estop(sw), EStop, capacity=4)
         plan_pub = bus.publisher(keys.plan(sw, me), block=True)
-        cmd_pub = bus.publisher(keys.cmd(sw, me), block=True)
         status_pub = bus.publisher(keys.status(sw, me))
         report_pub = bus.publisher(keys.report(sw, me), block=True)
         token = bus.declare_token(keys.alive(sw, "agent", f"uav{me}"))
@@ -66,7 +67,7 @@ class AgentProcess:
             time.sleep(0.005)  # neighbours' subscriptions are declared before their tokens
         ready = bus.declare_token(keys.alive(sw, "ready", f"uav{me}"))
         lockstep = self.cfg.clock == "lockstep"
-        subs = [state_sub, ctrl_sub, mode_sub, estop_sub, *plan_subs]
+        subs = [ctrl_sub, mode_sub, estop_sub, *plan_subs]
         done, last = False, None
         while not done and not (stop is not None and stop.requested):
             for _, c, _ in ctrl_sub.drain():
@@ -76,17 +77,16 @@ class AgentProcess:
             for _, m, _ in mode_sub.drain():
                 if m.target is None or m.target == me:
                     a.set_mode(m.mode, *self._where(last))
-            got = state_sub.recv(timeout=0.05, poll_s=POLL_S)
-            if got is None:
+            state = veh.state(timeout_s=0.05)
+            if state is None:
                 continue
-            state = got[1]
             self._drain_plans(plan_subs)
             if lockstep and state.k > 0:
                 self._wait_plans(plan_subs, state.k - 1, live)
             out = a.tick(state)
             if out.plan is not None:
                 plan_pub.put(out.plan)
-            cmd_pub.put(out.command)
+            veh.send(out.setpoint)
             last = state
             if state.k % self.cfg.agent.status_every == 0:
                 status_pub.put(self._status(state, subs))
@@ -95,10 +95,11 @@ class AgentProcess:
         time.sleep(0.1)
         ready.undeclare()
         token.undeclare()
+        veh.close()
         return 0
 
     @staticmethod
-    def _where(state: DroneState | None) -> tuple[float, np.ndarray]:
+    def _where(state: VehicleState | None) -> tuple[float, np.ndarray]:
         if state is None:
             return 0.0, np.zeros(3)
         return state.t, np.asarray(state.pos)
@@ -123,7 +124,10 @@ class AgentProcess:
             self._drain_plans(plan_subs)
             n += 1
 
-    def _status(self, state: DroneState, subs) -> AgentStatus:
+    def _decode_errors(self, subs) -> int:
+        return sum(s.decode_errors for s in subs) + self.vehicle.stats.decode_errors
+
+    def _status(self, state: VehicleState, subs) -> AgentStatus:
         a = self.agent
         return AgentStatus(
             header=Header(src=a.src, seq=state.k, stamp=state.t),
@@ -134,7 +138,7 @@ class AgentProcess:
             tick_ms=float(a.tick_ms[-1]),
             deadline_misses=a.deadline_misses,
             solver_failures=a.ctrl.stats.failures,
-            decode_errors=sum(s.decode_errors for s in subs),
+            decode_errors=self._decode_errors(subs),
             neighbours_stale=a.stale_now,
             plans_received=sum(a.inbox.received.values()),
             plans_dropped_injected=a.inbox.dropped_injected,
@@ -177,7 +181,7 @@ class AgentProcess:
             bad_inputs=st.bad_inputs,
             rejected_plans=st.rejected_plans,
             stale_neighbour_ticks=st.stale_neighbours,
-            decode_errors=sum(s.decode_errors for s in subs),
+            decode_errors=self._decode_errors(subs),
             torch_loaded="torch" in sys.modules,
             peak_rss_mb=_peak_rss_mb(),
             links=links,

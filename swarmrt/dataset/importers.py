@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from swarmrt.frames import ned_to_enu
 from swarmrt.trajectory import Trajectory4D
 
 ETH_UCY_FRAME_DT = 0.04  # s per frame number (25 fps video, annotated every 10th frame → 2.5 Hz)
@@ -260,11 +261,6 @@ def load_eth_ucy_scene(root: str | Path, scene: str, split: str) -> list[Recordi
     return [_eth_ucy(f, _table(f), f"{scene}/{split}/{f.stem}") for f in files]
 
 
-def _ned_to_enu(v: np.ndarray) -> np.ndarray:
-    """(N, 3) NED → ENU: x_enu = y_ned, y_enu = x_ned, z_enu = -z_ned."""
-    return v[:, [1, 0, 2]] * np.array([1.0, 1.0, -1.0])
-
-
 def load_ulog(path: str | Path, topic: str = "vehicle_local_position") -> Recording:
     """PX4 ULog → ENU track(s) from ``topic`` fields timestamp [µs], x, y, z [m NED] (+ vx, vy, vz [m/s] if present).
 
@@ -302,9 +298,9 @@ def load_ulog(path: str | Path, topic: str = "vehicle_local_position") -> Record
         keep, nd = _monotonic(path, t[ok], np.flatnonzero(ok), unit="sample")
         ndup += nd
         sel = np.flatnonzero(ok)[keep]
-        vel = _ned_to_enu(vned[sel]) if vned is not None else None
+        vel = ned_to_enu(vned[sel]) if vned is not None else None
         tid = path.stem if len(data) == 1 and d.multi_id == 0 else f"{path.stem}:{d.multi_id}"
-        tracks[tid] = Trajectory4D(t[sel], _ned_to_enu(ned[sel]), vel)
+        tracks[tid] = Trajectory4D(t[sel], ned_to_enu(ned[sel]), vel)
     meta = _meta(path, "ulog", "ENU (from PX4 NED)", "s (file: µs since boot)", topic=topic)
     meta.update(duplicates_dropped=ndup, nonfinite_dropped=nonfinite)
     first = next(iter(tracks.values()))

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agents.drone import DroneAgent
+from agents.sim_vehicle import command_for, vehicle_state
 from sim.core import Simulator
 from swarmrt.config import RunConfig
 
@@ -46,18 +47,19 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None) -> Ru
     for k in range(K):
         states = sim.states()
         t[k] = sim.t
-        outs = [a.tick(states[i]) for i, a in enumerate(agents)]
+        outs = [a.tick(vehicle_state(states[i])) for i, a in enumerate(agents)]
+        cmds = {i: command_for(o.setpoint, i, a.src) for (i, o), a in zip(enumerate(outs), agents, strict=True)}
         for i, o in enumerate(outs):
             pos[k, i], vel[k, i] = states[i].pos, states[i].vel
             ref[k, i] = agents[i].reference(sim.t)[0, :3]
-            force[k, i], status[k, i] = o.command.force, o.command.status
+            force[k, i], status[k, i] = cmds[i].force, cmds[i].status
             if agents[i].last_delta is not None:
                 delta_hat[k, i] = agents[i].last_delta[0]
             if o.plan is not None:
                 for a in agents:
                     if i in a.neighbours:
                         a.inbox.put(o.plan)
-        sim.step({i: o.command for i, o in enumerate(outs)})
+        sim.step(cmds)
         resid[k] = sim.world.last_residual
         if progress is not None:
             progress(k)

@@ -1,0 +1,77 @@
+"""The simulator as a :class:`~agents.vehicle.Vehicle`: ``DroneState`` in, ``Command`` out, over the bus.
+
+:func:`vehicle_state` and :func:`command_for` are the whole translation; the in-process runner
+(:mod:`swarmrt.run.inprocess`) calls the same two functions, so the agent sees the same inputs and the sim the
+same commands with or without the bus (the runners stay bit-equal). The simulated vehicle is always armed and
+follows the agent's force in every mode (the agent's own mode logic holds or lands it), so mode and arm
+requests are accepted at once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.vehicle import Setpoint, VehicleMode, VehicleState, VehicleStats
+from bus_schemas import Command, DroneState, Header, keys
+from swarmrt.bus import Bus
+
+POLL_S = 0.0005  # a waiting read sleeps this long between polls: 30 idle agents must not eat the CPU
+
+
+def vehicle_state(s: DroneState) -> VehicleState:
+    """A decoded ``DroneState`` (validated: finite, ENU) as the agent's :class:`VehicleState`."""
+    return VehicleState(s.k, s.t, np.array(s.pos), np.array(s.vel), np.array(s.acc), "ok")
+
+
+def command_for(sp: Setpoint, uav: int, src: str) -> Command:
+    """The simulator's ``Command`` for setpoint ``sp`` (the force; the sim has no use for the rest).
+
+    Built without re-validation: the agent checked the force is finite, and the sim validates at decode.
+    """
+    return Command.model_construct(
+        header=Header.model_construct(src=src, seq=sp.k, stamp=sp.t),
+        uav=uav,
+        k=sp.k,
+        t=sp.t,
+        force=(float(sp.force[0]), float(sp.force[1]), float(sp.force[2])),
+        status=sp.status[:32] or "?",
+        solve_ms=max(float(sp.solve_ms), 0.0),
+    )
+
+
+class SimBusVehicle:
+    """UAV ``uav`` of the simulator of swarm ``swarm`` on ``bus``."""
+
+    def __init__(self, bus: Bus, swarm: str, uav: int) -> None:
+        self.uav, self.src = uav, f"uav{uav}"
+        self.stats = VehicleStats()
+        self.sub = bus.subscribe(keys.state(swarm, uav), DroneState, capacity=256)
+        self._pub = bus.publisher(keys.cmd(swarm, uav), block=True)
+        self._closed = False
+
+    def state(self, timeout_s: float = 0.0) -> VehicleState | None:
+        got = self.sub.drain()
+        if not got and timeout_s > 0:
+            one = self.sub.recv(timeout=timeout_s, poll_s=POLL_S)
+            got = [] if one is None else [one, *self.sub.drain()]
+        self.stats.decode_errors = self.sub.decode_errors
+        if not got:
+            return None
+        self.stats.states += 1
+        self.stats.skipped += len(got) - 1
+        return vehicle_state(got[-1][1])
+
+    def send(self, setpoint: Setpoint) -> None:
+        self._pub.put(command_for(setpoint, self.uav, self.src))
+        self.stats.setpoints += 1
+
+    def request_mode(self, mode: VehicleMode) -> bool:
+        return True
+
+    def arm(self, armed: bool) -> bool:
+        return True
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.sub.close()
