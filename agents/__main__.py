@@ -22,4 +22,4 @@ if __name__ == "__main__":
     parser.add_argument("--id", type=int, required=True, help="UAV index in the scenario (0-based)")
     add_common(parser)
     ns = parser.parse_args()
-    sys.exit(main(resolve(ns), ns.id))
+    sys.exit(main(resolve(ns, role=f"uav{ns.id}"), ns.id))

@@ -14,6 +14,7 @@ they were entered; ``land`` descends at 0.5 m/s from there to z = 0.
 
 from __future__ import annotations
 
+import logging
 import sys
 import time
 from dataclasses import dataclass
@@ -34,6 +35,7 @@ from swarmrt.residual import ZeroResidual, make_residual
 from swarmrt.scenarios import Scenario
 
 LAND_SPEED = 0.5  # [m/s]
+log = logging.getLogger(__name__)
 
 
 def formation_neighbours(offsets: np.ndarray, me: int, k: int | None) -> list[int]:
@@ -95,9 +97,11 @@ class DroneAgent:
         self._hold: tuple[float, np.ndarray] | None = None
         self.tick_ms: list[float] = []  # wall time of each tick [ms]
         self.tick_cpu_ms: list[float] = []  # CPU time of this thread in each tick [ms]: immune to contention
+        self.step_cpu_ms: list[float] = []  # CPU time of the bare NmpcController.step in each tick [ms]
         self.last: TickOutput | None = None
         self.last_delta: np.ndarray | None = None  # (T, 3) residual forecast of the last tick, None = zero
         self.deadline_misses = 0
+        self._status, self._stale = "ok", []  # last logged controller status and stale neighbours
 
     def _load_residual(self, cfg: RunConfig):
         """This UAV's residual model; with ``agent.residual_fallback`` a missing torch/checkpoint flies nominal."""
@@ -107,14 +111,16 @@ class DroneAgent:
         except (ImportError, OSError, ValueError) as exc:
             if not cfg.agent.residual_fallback:
                 raise
-            print(
-                f"uav{self.uav}: residual model {choice.model!r} unavailable ({exc}); flying nominal DNMPC (zero)",
-                file=sys.stderr,
+            log.warning(
+                "uav%d: residual model %r unavailable (%s); flying nominal DNMPC (zero)",
+                self.uav,
+                choice.model,
+                exc,
             )
             return ZeroResidual()
         if model.horizon > cfg.nmpc.horizon:
-            print(f"uav{self.uav}: residual horizon T={model.horizon} > N={cfg.nmpc.horizon}; using the first N",
-                  file=sys.stderr)  # fmt: skip
+            log.warning("uav%d: residual horizon T=%d > N=%d; using the first N", self.uav, model.horizon,
+                        cfg.nmpc.horizon)  # fmt: skip
         if "torch" in sys.modules:  # a learned model: one intra-op thread per agent process, warmed up now
             sys.modules["torch"].set_num_threads(cfg.agent.torch_threads)
             try:  # numpy's BLAS too: idle BLAS workers spinning beside torch doubled the diffusion call
@@ -127,9 +133,13 @@ class DroneAgent:
         return model
 
     # ------------------------------------------------------------------ modes
-    def set_mode(self, mode: str, t: float, pos: np.ndarray) -> None:
+    def set_mode(self, mode: str, t: float, pos: np.ndarray, why: str = "request") -> None:
         if self.mode == "estop" or mode == self.mode:
             return  # estop is latched
+        level = logging.WARNING if mode == "estop" else logging.INFO
+        log.log(
+            level, "uav%d: mode %s -> %s (%s) at (%.2f, %.2f, %.2f)", self.uav, self.mode, mode, why, *pos
+        )
         self.mode = mode
         self._hold = None if mode == "fly" else (t, np.asarray(pos, dtype=float).copy())
 
@@ -156,7 +166,10 @@ class DroneAgent:
         self.inbox.release(t)
         nbrs = self.inbox.neighbour_inputs(t, self.d_ref, self.predictor, self.cfg.nmpc.stale_after)
         delta, spread = self.feed.forecast(state.k, t, state.pos, state.vel, self.ctrl.previous)
-        res = self.ctrl.step(t, x0, self.reference(t), nbrs, delta, spread)
+        x_ref = self.reference(t)
+        cpu1 = time.thread_time()
+        res = self.ctrl.step(t, x0, x_ref, nbrs, delta, spread)
+        self.step_cpu_ms.append(1e3 * (time.thread_time() - cpu1))
         self.feed.applied(state.k, res.u0)
         self.last_delta = delta
         u0 = res.u0
@@ -193,7 +206,31 @@ class DroneAgent:
         self.tick_cpu_ms.append(1e3 * (time.thread_time() - cpu0))
         self.deadline_misses += int(ms > self.deadline_ms)
         self.last = TickOutput(sp, plan, res, ms)
+        self._log_changes(res)
         return self.last
+
+    def _log_changes(self, res: NmpcResult) -> None:
+        """Log when the controller falls back or recovers, and when neighbours go stale or fresh: on changes
+        only, never per tick (a field team reads these in the journal)."""
+        if res.status != self._status:
+            if res.status == "ok":
+                log.info("uav%d: controller ok again (was %s)", self.uav, self._status)
+            else:
+                log.warning("uav%d: controller %s: %s", self.uav, res.status, res.detail or "no detail")
+            self._status = res.status
+        stale = sorted(n.uav for n in res.neighbours if n.stale)
+        if stale != self._stale:
+            if stale:
+                log.warning(
+                    "uav%d: stale plans from neighbour(s) %s: avoiding them on the %s predictor's forecast, "
+                    "formation terms off",
+                    self.uav,
+                    stale,
+                    self.predictor.name,
+                )
+            else:
+                log.info("uav%d: every neighbour's plan fresh again", self.uav)
+            self._stale = stale
 
     @property
     def stale_now(self) -> int:

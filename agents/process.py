@@ -13,8 +13,10 @@ a silent or dead neighbour is not waited for (the controller's stale fallback ta
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
+import threading
 import time
 
 import numpy as np
@@ -33,10 +35,12 @@ from bus_schemas import (
     RunControl,
     keys,
 )
+from swarmrt import logs
 from swarmrt.bus import Bus
 from swarmrt.config import RunConfig
 
-POLL_S = 0.0005  # wait loops sleep this long between polls: 30 idle agents must not eat the CPU
+log = logging.getLogger(__name__)
+LIVELINESS_EVERY_S = 0.01  # a lockstep wait re-reads the neighbours' liveliness this often
 
 
 def _q(x: list[float], q: float) -> float | None:
@@ -49,10 +53,20 @@ class AgentProcess:
         self.agent = DroneAgent(uav, cfg)
         self.swarm = cfg.swarm
         self.vehicle = vehicle if vehicle is not None else SimBusVehicle(bus, cfg.swarm, uav)
+        a = self.agent
+        log.info(
+            "start-up: neighbours %s, N=%d, solver %s, predictor %s, residual %s, vehicle %s",
+            a.neighbours, cfg.nmpc.horizon, cfg.nmpc.solver, a.predictor.name, a.residual.name,
+            type(self.vehicle).__name__,
+        )  # fmt: skip
 
     def run(self, stop=None) -> int:
         a, bus, sw, me, veh = self.agent, self.bus, self.swarm, self.uav, self.vehicle
-        plan_subs = [bus.subscribe(keys.plan(sw, j), PlanBroadcast, capacity=256) for j in a.neighbours]
+        self._plan_arrived = threading.Event()  # set by any neighbour's plan: _wait_plans blocks on it
+        plan_subs = [
+            bus.subscribe(keys.plan(sw, j), PlanBroadcast, capacity=256, wake=self._plan_arrived)
+            for j in a.neighbours
+        ]
         ctrl_sub = bus.subscribe(keys.control(sw), RunControl, capacity=8)
         mode_sub = bus.subscribe(keys.mode(sw), ModeRequest, capacity=16)
         estop_sub = bus.subscribe(keys.estop(sw), EStop, capacity=4)
@@ -65,7 +79,12 @@ class AgentProcess:
         deadline = time.monotonic() + self.cfg.sim.startup_timeout_s
         while not want <= live.alive() and time.monotonic() < deadline:
             time.sleep(0.005)  # neighbours' subscriptions are declared before their tokens
+        missing = sorted(int(k.rsplit("uav", 1)[-1]) for k in want - live.alive())
+        if missing:
+            log.warning("neighbour(s) %s not up after %.0f s; starting without them", missing,
+                        self.cfg.sim.startup_timeout_s)  # fmt: skip
         ready = bus.declare_token(keys.alive(sw, "ready", f"uav{me}"))
+        log.info("ready (%s clock); waiting for the first state", self.cfg.clock)
         lockstep = self.cfg.clock == "lockstep"
         subs = [ctrl_sub, mode_sub, estop_sub, *plan_subs]
         done, last = False, None
@@ -73,13 +92,14 @@ class AgentProcess:
             for _, c, _ in ctrl_sub.drain():
                 done |= c.event == "done"
             for _ in estop_sub.drain():
-                a.set_mode("estop", *self._where(last))
+                a.set_mode("estop", *self._where(last), why="EStop")
             for _, m, _ in mode_sub.drain():
                 if m.target is None or m.target == me:
-                    a.set_mode(m.mode, *self._where(last))
+                    a.set_mode(m.mode, *self._where(last), why="ModeRequest")
             state = veh.state(timeout_s=0.05)
             if state is None:
                 continue
+            logs.set_sim_time(state.t)
             self._drain_plans(plan_subs)
             if lockstep and state.k > 0:
                 self._wait_plans(plan_subs, state.k - 1, live)
@@ -90,12 +110,17 @@ class AgentProcess:
             last = state
             if state.k % self.cfg.agent.status_every == 0:
                 status_pub.put(self._status(state, subs))
+        why = "run done" if done else "stop requested"
+        log.info("%s after %d ticks; %d skipped states, %d solver fallbacks, %d stale-neighbour ticks",
+                 why, len(a.tick_ms), veh.stats.skipped, a.ctrl.stats.failures,
+                 a.ctrl.stats.stale_neighbours)  # fmt: skip
         report_pub.wait_matching(1.0)
         report_pub.put(self._report(subs))
         time.sleep(0.1)
         ready.undeclare()
         token.undeclare()
         veh.close()
+        log.info("shut down")
         return 0
 
     @staticmethod
@@ -113,16 +138,20 @@ class AgentProcess:
         deadline = time.monotonic() + self.cfg.agent.plan_wait_s
         inbox = self.agent.inbox
         names = {j: keys.alive(self.swarm, "agent", f"uav{j}") for j in inbox.neighbours}
-        n = 0
+        arrived, next_live = self._plan_arrived, 0.0
         while True:
-            if n % 20 == 0:  # liveliness changes rarely: look every ~10 ms
+            now = time.monotonic()
+            if now >= next_live:  # liveliness changes rarely: look every ~10 ms
                 alive = live.alive()
                 among = {j for j, key in names.items() if key in alive}
-            if inbox.has_plans_upto(seq, among) or time.monotonic() > deadline:
+                next_live = now + LIVELINESS_EVERY_S
+            if inbox.has_plans_upto(seq, among) or now > deadline:
                 return
-            time.sleep(POLL_S)
-            self._drain_plans(plan_subs)
-            n += 1
+            arrived.clear()
+            self._drain_plans(plan_subs)  # drained after the clear: a plan arriving now sets it again
+            if inbox.has_plans_upto(seq, among):
+                return
+            arrived.wait(min(LIVELINESS_EVERY_S, max(deadline - now, 0.0)))
 
     def _decode_errors(self, subs) -> int:
         return sum(s.decode_errors for s in subs) + self.vehicle.stats.decode_errors

@@ -15,8 +15,6 @@ from agents.vehicle import Setpoint, VehicleMode, VehicleState, VehicleStats
 from bus_schemas import Command, DroneState, Header, keys
 from swarmrt.bus import Bus
 
-POLL_S = 0.0005  # a waiting read sleeps this long between polls: 30 idle agents must not eat the CPU
-
 
 def vehicle_state(s: DroneState) -> VehicleState:
     """A decoded ``DroneState`` (validated: finite, ENU) as the agent's :class:`VehicleState`."""
@@ -52,7 +50,7 @@ class SimBusVehicle:
     def state(self, timeout_s: float = 0.0) -> VehicleState | None:
         got = self.sub.drain()
         if not got and timeout_s > 0:
-            one = self.sub.recv(timeout=timeout_s, poll_s=POLL_S)
+            one = self.sub.recv(timeout=timeout_s)
             got = [] if one is None else [one, *self.sub.drain()]
         self.stats.decode_errors = self.sub.decode_errors
         if not got:

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 
 from sim.server import SimServer
 from swarmrt.bus import Bus
 from swarmrt.procargs import ProcessArgs, Stop, add_common, die_with_parent, resolve
+
+log = logging.getLogger("sim")  # not __name__: run as __main__
 
 
 def main(pa: ProcessArgs) -> int:
@@ -16,7 +19,7 @@ def main(pa: ProcessArgs) -> int:
         try:
             return SimServer(pa.cfg, bus).run(stop)
         except TimeoutError as exc:
-            print(f"sim: {exc}", file=sys.stderr)
+            log.error("giving up at start-up: %s", exc)
             return 3
 
 
@@ -24,4 +27,4 @@ if __name__ == "__main__":
     die_with_parent()
     parser = argparse.ArgumentParser(prog="python -m sim", description="swarmrt simulator process")
     add_common(parser)
-    sys.exit(main(resolve(parser.parse_args())))
+    sys.exit(main(resolve(parser.parse_args(), role="sim")))

@@ -3,9 +3,13 @@ runner calls it directly. Tick k: ``states()`` gives every UAV's :class:`DroneSt
 ``step(commands)`` applies the forces (ZOH) and integrates the true dynamics to ``t_{k+1}``. A UAV whose
 command is missing keeps its last one (all start at hover); once commands have been missing for
 ``sim.failsafe_after_s`` it hovers (gravity compensation only), like a flight controller's offboard-loss
-failsafe, until commands come back."""
+failsafe, until commands come back. Only transitions are logged (``sim.core``): a UAV's commands starting
+to be held and coming back (INFO; DEBUG before its first command), the failsafe engaging (WARNING) and
+releasing (INFO); never one line per tick."""
 
 from __future__ import annotations
+
+import logging
 
 import numpy as np
 
@@ -13,6 +17,8 @@ from bus_schemas import Command, DroneState, Header
 from sim.world import World
 from swarmrt.config import RunConfig
 from swarmrt.dynamics import PointMassParams
+
+log = logging.getLogger(__name__)
 
 
 class Simulator:
@@ -75,11 +81,44 @@ class Simulator:
             if c is None:
                 self._missing[i] += 1
                 if self._missing[i] > self._failsafe_after:
+                    if self._missing[i] == self._failsafe_after + 1:
+                        self._log_failsafe(i)
                     self.u[i] = self.hover
                     self.failsafe_ticks += 1
                 else:
+                    if self._missing[i] == 1:
+                        self._log_hold(i)
                     self.held += 1
             else:
+                if self._missing[i]:
+                    self._log_back(i)
                 self._missing[i] = 0
                 self.u[i] = c.force
         self.world.step(self.u)
+
+    # transitions only (called from step on the tick where the state of UAV i changes)
+    def _log_hold(self, i: int) -> None:
+        k = self.world.k  # k == 0: no command yet at start-up, it hovers
+        level = logging.DEBUG if k == 0 else logging.INFO
+        log.log(level, "uav%d: no command for tick %d, holding its last", i, k)
+
+    def _log_failsafe(self, i: int) -> None:
+        n = int(self._missing[i])
+        log.warning(
+            "uav%d: no command for %d ticks (%.2f s): hover failsafe engaged", i, n, n * self.cfg.nmpc.dt
+        )
+
+    def _log_back(self, i: int) -> None:
+        n, k = int(self._missing[i]), self.world.k
+        if n > self._failsafe_after:
+            log.info("uav%d: commands back at tick %d after %d missing ticks: failsafe released", i, k, n)
+        else:
+            first = k == n  # the hold began at tick 0: this is the UAV's first command
+            log.log(
+                logging.DEBUG if first else logging.INFO,
+                "uav%d: %s at tick %d after %d held ticks",
+                i,
+                "first command" if first else "commands back",
+                k,
+                n,
+            )

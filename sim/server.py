@@ -11,15 +11,18 @@ At the end it publishes ``RunControl(done)`` and exits.
 
 from __future__ import annotations
 
+import logging
 import os
-import sys
 import time
 
 from bus_schemas import Command, Header, RunControl, SimClock, keys
 from sim.core import Simulator
+from swarmrt import logs
 from swarmrt.bus import Bus
 from swarmrt.clock import Rate
 from swarmrt.config import RunConfig
+
+log = logging.getLogger(__name__)
 
 
 def wait_ready(bus: Bus, swarm: str, n_uav: int, timeout: float, stop=None) -> None:
@@ -29,12 +32,14 @@ def wait_ready(bus: Bus, swarm: str, n_uav: int, timeout: float, stop=None) -> N
         keys.alive(swarm, "ready", "supervisor")
     }
     deadline = time.monotonic() + timeout
+    log.info("waiting up to %.0f s for the supervisor and %d agents to be ready", timeout, n_uav)
     while not want <= (have := live.alive()):
         if time.monotonic() > deadline or (stop is not None and stop.requested):
             missing = sorted(k.rsplit("/", 1)[-1] for k in want - have)
             raise TimeoutError(f"not ready after {timeout:.0f} s: {', '.join(missing)}")
         time.sleep(0.005)
     live.close()
+    log.info("the supervisor and all %d agents are ready", n_uav)
 
 
 class SimServer:
@@ -46,6 +51,17 @@ class SimServer:
 
     def run(self, stop=None) -> int:
         cfg, bus, sim, M = self.cfg, self.bus, self.sim, self.sim.n_uav
+        log.info(
+            "start-up: swarm=%s n_uav=%d clock=%s dt=%g s duration=%g s (%d ticks) scenario=%s pid=%d",
+            self.swarm,
+            M,
+            cfg.clock,
+            cfg.nmpc.dt,
+            cfg.duration_s,
+            cfg.steps,
+            cfg.scenario.name,
+            os.getpid(),
+        )
         token = bus.declare_token(keys.alive(self.swarm, "sim", "sim"))
         state_pubs = [bus.publisher(keys.state(self.swarm, i), block=True) for i in range(M)]
         clock_pub = bus.publisher(keys.clock(self.swarm), block=True)
@@ -61,8 +77,11 @@ class SimServer:
         lockstep = cfg.clock == "lockstep"
         rate = None if lockstep else Rate(cfg.nmpc.dt)
         latest: dict[int, Command] = {}
+        log.info("tick 0: run started")
         for k in range(cfg.steps):
+            logs.set_sim_time(sim.t)
             if stop is not None and stop.requested:
+                log.warning("stop requested (signal) at tick %d: ending the run early", k)
                 break
             for i, s in enumerate(sim.states()):
                 state_pubs[i].put(s)
@@ -75,6 +94,15 @@ class SimServer:
                     latest[c.uav] = c
                 got = dict(latest)
             sim.step(got)
+        logs.set_sim_time(sim.t)
+        if cmds.decode_errors:
+            log.warning("dropped %d malformed commands (last: %s)", cmds.decode_errors, cmds.last_error)
+        log.info(
+            "done at tick %d: %d held commands, %d UAV-ticks on the hover failsafe; announcing the end",
+            sim.k,
+            sim.held,
+            sim.failsafe_ticks,
+        )
         ctrl_pub.put(
             RunControl(
                 header=Header(src="sim", seq=1, stamp=sim.t), event="done", k=sim.k, t=sim.t, pid=os.getpid()
@@ -83,24 +111,24 @@ class SimServer:
         time.sleep(0.2)  # let 'done' reach everyone before the session closes
         token.undeclare()
         self.held = sim.held
-        if cmds.decode_errors:
-            print(f"sim: dropped {cmds.decode_errors} malformed commands", file=sys.stderr)
+        log.info("shutting down")
         return 0
 
     def _collect(self, cmds, k: int, agents, timeout: float) -> dict[int, Command]:
         """Commands for tick k from every live agent, or whatever arrived before the timeout."""
         got: dict[int, Command] = {}
         deadline = time.monotonic() + timeout
-        M, n = self.sim.n_uav, 0
+        M, next_live = self.sim.n_uav, 0.0
         while True:
             for _, c, _ in cmds.drain():
                 if c.k == k and 0 <= c.uav < M:
                     got[c.uav] = c
             if len(got) == M:
                 return got
-            if n % 20 == 0:  # liveliness changes rarely: look every ~10 ms
+            now = time.monotonic()
+            if now >= next_live:  # liveliness changes rarely: look every ~10 ms
                 live = {int(key.rsplit("/uav", 1)[-1]) for key in agents.alive() if "/uav" in key}
-            if (live and live <= set(got)) or time.monotonic() > deadline:
+                next_live = now + 0.01
+            if (live and live <= set(got)) or now > deadline:
                 return got
-            time.sleep(0.0005)
-            n += 1
+            cmds.wait(min(0.01, max(deadline - now, 0.0)))  # blocks until a command arrives: no polling

@@ -1,8 +1,11 @@
 """The one module that imports zenoh: session, typed publishers, ring-buffered subscriptions, liveliness.
 
-Receiving never runs Python callbacks: every subscriber uses a zenoh ``RingChannel`` (the Rust side keeps the
-newest ``capacity`` samples, dropping the oldest) and the tick loop drains it with ``try_recv()``.
-Malformed payloads are counted and dropped, never raised.
+Receiving does no work in callbacks: a subscriber's callback only appends the raw sample to a ring (a
+``deque`` keeping the newest ``capacity`` samples; overwritten ones are counted) and sets an event; the tick
+loop drains and decodes. A waiting read blocks on that event instead of polling: with polling (a 0.5 ms
+sleep between ``try_recv`` calls), each idle process cost ~4 % of a core in wake-ups alone, more than a whole
+core for 30 agents waiting in lockstep. Several subscriptions can share one ``wake`` event, so a loop can
+wait for "any of these". Malformed payloads are counted and dropped, never raised.
 
 Pitfalls this module exists to contain (see the brief): open sessions only after any fork (start processes
 with spawn); always close sessions (``with Bus(cfg) as bus:``); the first puts after a subscriber appears
@@ -14,7 +17,10 @@ repeat until acknowledged (or use liveliness "ready" tokens) rather than rely on
 from __future__ import annotations
 
 import json
+import logging
+import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Generic, Literal, Self, TypeVar
@@ -24,6 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from bus_schemas import DecodeError, Message, pack, unpack
 
+log = logging.getLogger(__name__)
 M = TypeVar("M", bound=Message)
 ZError = zenoh.ZError
 """Raised by zenoh calls, e.g. a blocking ``recv`` on a raw subscriber whose session closed."""
@@ -128,14 +135,36 @@ class Subscription(Generic[M]):
     """Ring-buffered subscription decoding ``cls`` messages; drain it from the tick loop.
 
     Counters: ``received`` (samples taken off the ring), ``decode_errors`` (malformed, dropped; the last one
-    in ``last_error``). Samples overwritten in a full ring are lost without a count.
+    in ``last_error``), ``overwritten`` (samples lost to a full ring before they were read).
     """
 
-    def __init__(self, sub: zenoh.Subscriber[Any], cls: type[M], clock: Clock) -> None:
-        self._sub, self.cls, self._clock = sub, cls, clock
+    def __init__(
+        self, cls: type[M], clock: Clock, capacity: int, wake: threading.Event | None = None
+    ) -> None:
+        self.cls, self._clock = cls, clock
+        self._ring: deque[Any] = deque(maxlen=capacity)
+        self._arrived = threading.Event()
+        self._wakes = (self._arrived,) if wake is None else (self._arrived, wake)
+        self._sub: Any = None
         self.received = 0
         self.decode_errors = 0
+        self.overwritten = 0
         self.last_error: DecodeError | None = None
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        """zenoh's callback: store and signal, nothing else (runs on zenoh's callback thread)."""
+        ring = self._ring
+        if len(ring) == ring.maxlen:
+            self.overwritten += 1
+        ring.append(sample)
+        for ev in self._wakes:
+            ev.set()
+
+    def _pop(self) -> Any:
+        try:
+            return self._ring.popleft()
+        except IndexError:
+            return None
 
     def _decode(self, sample: zenoh.Sample) -> tuple[str, M] | None:
         self.received += 1
@@ -144,6 +173,8 @@ class Subscription(Generic[M]):
         except DecodeError as e:
             self.decode_errors += 1
             self.last_error = e
+            if self.decode_errors == 1:  # the first only; the count is in the metrics
+                log.warning("dropping malformed %s on %s: %s", self.cls.__name__, sample.key_expr, e)
             return None
 
     def drain(self, max_items: int | None = None) -> list[tuple[str, M, float]]:
@@ -153,7 +184,7 @@ class Subscription(Generic[M]):
         """
         out: list[tuple[str, M, float]] = []
         while max_items is None or len(out) < max_items:
-            sample = self._sub.try_recv()
+            sample = self._pop()
             if sample is None:
                 break
             got = self._decode(sample)
@@ -161,33 +192,29 @@ class Subscription(Generic[M]):
                 out.append((got[0], got[1], self._clock()))
         return out
 
-    def recv(
-        self, timeout: float | None = None, *, spin_s: float = 0.0, poll_s: float = 0.0002
-    ) -> tuple[str, M, float] | None:
-        """Next valid message, waiting up to ``timeout`` s (``None``: block; returns None if closed).
+    def wait(self, timeout: float | None) -> bool:
+        """Block until a sample is waiting (True) or ``timeout`` [s] passed (False); no polling."""
+        if self._ring:
+            return True
+        self._arrived.clear()
+        if self._ring:  # arrived between the check and the clear
+            return True
+        return self._arrived.wait(timeout)
 
-        With a timeout it polls ``try_recv``: busy for the first ``spin_s`` s (lowest latency, burns a
-        core and holds the GIL), then every ``poll_s`` s. The tick loop should normally use :meth:`drain`.
-        """
-        start = time.monotonic()
+    def recv(self, timeout: float | None = None) -> tuple[str, M, float] | None:
+        """Next valid message, waiting up to ``timeout`` s (``None``: block); None if none came in time."""
+        deadline = None if timeout is None else time.monotonic() + timeout
         while True:
-            if timeout is None:
-                try:
-                    sample = self._sub.recv()
-                except zenoh.ZError:
-                    return None
-            else:
-                sample = self._sub.try_recv()
-                if sample is None:
-                    waited = time.monotonic() - start
-                    if waited >= timeout:
-                        return None
-                    if waited >= spin_s:
-                        time.sleep(poll_s)
-                    continue
-            got = self._decode(sample)
-            if got is not None:
-                return got[0], got[1], self._clock()
+            sample = self._pop()
+            if sample is not None:
+                got = self._decode(sample)
+                if got is not None:
+                    return got[0], got[1], self._clock()
+                continue
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                return None
+            self.wait(left)
 
     def close(self) -> None:
         """Undeclare the subscriber."""
@@ -249,14 +276,30 @@ class Bus:
     def open(self) -> Bus:
         """Open the session (idempotent)."""
         if self._session is None:
-            self._session = zenoh.open(self.cfg.to_zenoh())
+            where = self._describe()
+            try:
+                self._session = zenoh.open(self.cfg.to_zenoh())
+            except (zenoh.ZError, FileNotFoundError) as exc:
+                log.error("cannot open the zenoh session (%s): %s", where, exc)
+                raise
+            log.debug("zenoh session open (%s)", where)
         return self
+
+    def _describe(self) -> str:
+        c = self.cfg
+        parts = [f"file={c.config_file}"] if c.config_file else []
+        if c.config_file is None or "mode" in c.model_fields_set:
+            parts.append(f"mode={c.mode}")
+        parts += [f"listen={','.join(c.listen)}"] if c.listen else []
+        parts += [f"connect={','.join(c.connect)}"] if c.connect else []
+        return " ".join(parts)
 
     def close(self) -> None:
         """Close the session, undeclaring everything it declared (idempotent)."""
         if self._session is not None:
             session, self._session = self._session, None
             session.close()
+            log.debug("zenoh session closed")
 
     def __enter__(self) -> Self:
         return self.open()
@@ -299,12 +342,16 @@ class Bus:
             pub.wait_matching(wait_matching)
         return pub
 
-    def subscribe(self, key_expr: str, cls: type[M], *, capacity: int = 64) -> Subscription[M]:
-        """Subscription on ``key_expr`` (may contain ``*``/``**``) decoding ``cls``; keeps ``capacity`` newest."""
+    def subscribe(
+        self, key_expr: str, cls: type[M], *, capacity: int = 64, wake: threading.Event | None = None
+    ) -> Subscription[M]:
+        """Subscription on ``key_expr`` (may contain ``*``/``**``) decoding ``cls``; keeps ``capacity`` newest.
+        ``wake`` (optional) is set whenever a sample arrives, also for other subscriptions sharing it."""
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
-        sub = self.session.declare_subscriber(key_expr, zenoh.handlers.RingChannel(capacity))
-        return Subscription(sub, cls, self.clock)
+        s = Subscription(cls, self.clock, capacity, wake)
+        s._sub = self.session.declare_subscriber(key_expr, s._on_sample)
+        return s
 
     def raw_publisher(self, key: str, *, express: bool = True) -> zenoh.Publisher:
         """Plain zenoh publisher taking bytes, same QoS as :meth:`publisher` (benchmarks only)."""

@@ -13,6 +13,8 @@ import argparse
 import importlib
 import sys
 
+from swarmrt import logs
+
 BENCHES = {
     "nmpc": (
         "swarmrt.bench.nmpc",
@@ -67,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
         "  swarmrt bench nmpc --json nmpc.json                 # solver benchmark\n"
         "results go to runs/<time>-<name>/ (metrics.json, ticks.csv, plots, logs/)",
     )
+    logs.add_argument(parser)  # `swarmrt --log-level DEBUG bench ...`; run/demo take it after the command too
     sub = parser.add_subparsers(dest="command", required=True)
     _add_bench(sub)
     importlib.import_module("swarmrt.dataset.commands").add_parser(sub)
@@ -104,6 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     if argv[:1] == ["train"] and len(argv) > 1 and argv[1] in TRAINERS:  # each trainer has its own argparse
         return int(importlib.import_module(TRAINERS[argv[1]][0]).main(argv[2:]) or 0)
     args = build_parser().parse_args(argv)
+    logs.setup(args.log_level, role="swarmrt")
     if getattr(args, "_missing", None):
         print(f"swarmrt: this command is not available: {args._missing}", file=sys.stderr)
         return 2

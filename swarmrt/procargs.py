@@ -8,6 +8,7 @@ import signal
 import sys
 from dataclasses import dataclass
 
+from swarmrt import logs
 from swarmrt.bus import BusConfig
 from swarmrt.config import ConfigError, RunConfig, load_config
 
@@ -24,9 +25,13 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--listen", default=None, help="zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447")
     p.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to (repeatable)")
     p.add_argument("--zenoh-config", default=None, help="zenoh JSON5 file (deployments; see deploy/zenoh)")
+    logs.add_argument(p)
 
 
-def resolve(args: argparse.Namespace) -> ProcessArgs:
+def resolve(args: argparse.Namespace, role: str = "") -> ProcessArgs:
+    """Install logging (``--log-level``, lines tagged with ``role``), load the config (exit 2 with one line
+    on stderr if it is bad) and build the bus config."""
+    logs.setup(getattr(args, "log_level", "INFO"), role)
     try:
         cfg = load_config(args.config, args.set)
     except ConfigError as exc:

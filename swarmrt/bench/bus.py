@@ -63,7 +63,8 @@ def _payload_bytes() -> int:
 
 
 def _poll(try_recv: Any, timeout: float) -> Any:
-    """``try_recv`` until a sample or ``timeout`` s, exactly as ``Subscription.recv(timeout, spin_s=_SPIN_S)``."""
+    """``try_recv`` until a sample or ``timeout`` s: spin ``_SPIN_S``, then 0.2 ms sleeps (the raw baselines;
+    swarmrt's ``Subscription.recv`` blocks on its arrival event instead)."""
     start = time.monotonic()
     while (sample := try_recv()) is None:
         waited = time.monotonic() - start
@@ -130,7 +131,7 @@ class _Swarmrt:
         return t
 
     def recv(self, timeout: float | None) -> Got | None:
-        got = self.sub.recv(timeout, spin_s=_SPIN_S)
+        got = self.sub.recv(timeout)  # blocks on the arrival event (no polling)
         if got is None:
             return None
         msg = got[1]

@@ -16,6 +16,12 @@ else competes for the cores). metrics.json holds per-agent percentiles only, not
 upper bound of the pooled p99). ``sim_over_wall`` = ``sim_time_s / wall_time_s``, the supervisor's wall
 clock from tick 0 to the last tick. Peak RSS is ``ru_maxrss`` of each agent.
 
+Baseline in the same run: per size, the same config (scenario, M, N, K, seed) also runs in-process
+(:func:`swarmrt.run.inprocess.run_inprocess`, one process, no bus) and ``controller_step_cpu_ms`` is the
+thread CPU time of the bare ``NmpcController.step`` calls there (every agent, every tick after the first
+second); ``tick_over_controller`` = the process agents' tick CPU median over its median, i.e. what the agent
+adds around the solver call (neighbour plans, reference, residual, messages).
+
 Caveat: with more processes than cores (M = 30 means 32 processes on a 2-core machine) every process
 waits for a core, so the wall-clock tick times grow with M through CPU contention alone (a tick that is
 preempted mid-way is counted in full); the tick CPU time is the fair figure for "cost per agent". Each row records the 1-min load average
@@ -183,6 +189,19 @@ def build_row(metrics: dict, uavs: int, neighbours: int, observed: dict | None =
     }
 
 
+def controller_baseline(cfg, skip_s: float = 1.0) -> dict:
+    """Bare ``NmpcController.step`` CPU [ms] (summarize) of an in-process run of ``cfg``; also the in-process
+    tick CPU, for reference."""
+    from swarmrt.metrics import summarize
+    from swarmrt.run.inprocess import run_inprocess
+
+    rec = run_inprocess(cfg)
+    skip = int(round(skip_s / cfg.nmpc.dt))
+    step = np.concatenate([a.step_cpu_ms[skip:] for a in rec.agents])
+    tick = np.concatenate([a.tick_cpu_ms[skip:] for a in rec.agents])
+    return {"controller_step_cpu_ms": summarize(step), "inprocess_tick_cpu_ms": summarize(tick)}
+
+
 def failed_row(uavs: int, neighbours: int, error: str) -> dict:
     return {"uavs": uavs, "neighbours": min(neighbours, uavs - 1), "error": error, "processes_ok": False}
 
@@ -267,6 +286,9 @@ def run_size(m: int, args: argparse.Namespace, out: Path) -> dict:
     }
     row = build_row(json.loads(path.read_text()), m, args.neighbours, observed)
     row.update(run_dir=str(out), total_wall_s=total, **load)
+    row.update(controller_baseline(cfg))
+    cpu, bare = row["agent_tick_cpu_ms"]["median"], row["controller_step_cpu_ms"]["median"]
+    row["tick_over_controller"] = cpu / bare if cpu is not None and bare else None
     return row
 
 
@@ -280,7 +302,7 @@ def _loadavg() -> float | None:
 def _print(rows: list[dict], cmp: dict | None) -> None:
     hdr = (
         f"{'M':>4} {'K':>2} {'procs':>5} | {'tick med':>8} {'p99':>7} | {'solve med':>9} {'p99':>6} | "
-        f"{'cpu med':>7} {'p99':>6} | {'sim/wall':>8} | {'RSS mean':>8} {'max':>6} MB | ok"
+        f"{'cpu med':>7} {'p99':>6} | {'ctrl':>5} {'x':>5} | {'sim/wall':>8} | {'RSS mean':>8} {'max':>6} MB | ok"
     )
     print(hdr)
     print("-" * len(hdr))
@@ -296,6 +318,7 @@ def _print(rows: list[dict], cmp: dict | None) -> None:
         print(
             f"{r['uavs']:>4} {r['neighbours']:>2} {r['processes']:>5} | {f(t['median'], 8)} {f(t['p99'], 7)} | "
             f"{f(s['median'], 9)} {f(s['p99'], 6)} | {f(c.get('median'), 7)} {f(c.get('p99'), 6)} | "
+            f"{f((r.get('controller_step_cpu_ms') or {}).get('median'), 5)} {f(r.get('tick_over_controller'), 5)} | "
             f"{f(r['sim_over_wall'], 8)} | {f(r['peak_rss_mb_per_agent'], 8, 1)} "
             f"{f(r['peak_rss_mb_per_agent_max'], 6, 1)}    | {'yes' if r['processes_ok'] else 'NO'}"
         )
@@ -303,7 +326,8 @@ def _print(rows: list[dict], cmp: dict | None) -> None:
             print(f"      problem: {p}")
     print(
         "(ms; median = median of per-agent medians, p99 = largest per-agent p99; tick and solve are wall "
-        "clock and include CPU contention, cpu is the agent thread's CPU time per tick)"
+        "clock and include CPU contention, cpu is the agent thread's CPU time per tick; ctrl = bare "
+        "NmpcController.step CPU median in-process, x = cpu med / ctrl)"
     )
     print(compare_line(cmp))
 

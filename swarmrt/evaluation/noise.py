@@ -20,7 +20,6 @@ The figure plots the mean (over trials and pairs) distance error ``C_ij(t)`` per
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import sys
 from pathlib import Path
 
@@ -94,7 +93,7 @@ def train_models(kind: str, methods: list[str], train_s: float, work: Path) -> P
         if name in NO_CHECKPOINT:
             continue
         cls = residual_class(name)
-        fields = {f.name for f in dataclasses.fields(cls.Config)}
+        fields = set(cls.Config.model_fields)
         c = cls.Config(**{k: v for k, v in QUICK[name].items() if k in fields})
         w = windows_from_arrays(rec.pos, rec.vel, rec.force, rec.residual, cfg.nmpc.dt, cfg.nmpc.mass,
                                 cfg.nmpc.g0, c.history, c.horizon, source=f"noise-{kind}")  # fmt: skip

@@ -4,9 +4,10 @@ Every method exposes ``predict(past (B, A, 8, 3) [m], mask (B, A), rate_hz) -> (
 ``params_m`` (million parameters, 0 for classical) and ``rate`` (training frame rate [Hz], 0/None = any).
 Multimodal ones also ``predict_samples(past, mask, rate_hz, S) -> (B, A, S, 12, 3)`` and ``samples`` (S > 1).
 
-Checkpoints: ``load_checkpoint_specs(["NAME=PATH", ...])`` dispatches on the checkpoint dict's ``kind``:
-``"refiner"`` -> ``swarmrt.predictor.refine.load_refiner(path)`` (diffusion refinement of the coarse forecast;
-same interface), anything else -> ``model.load_checkpoint``. Shipped checkpoints live in ``CKPT_DIR``
+Checkpoints (:mod:`swarmrt.checkpoint`): ``load_checkpoint_specs(["NAME=PATH", ...])`` dispatches on the
+checkpoint's ``kind``: ``"refiner"`` -> ``swarmrt.predictor.refine.refiner_from_checkpoint`` (diffusion
+refinement of the coarse forecast; same interface), ``"predictor"`` -> ``model.predictor_from_checkpoint``;
+any other kind is refused by name. Shipped checkpoints live in ``CKPT_DIR``
 (``swarmrt/predictor/checkpoints/``): ``<method>.pt`` (trained on our dataset, 10 Hz) and
 ``eth_ucy/<method>-<scene>.pt`` (leave-one-out ETH/UCY, 2.5 Hz); ``shipped_specs()`` lists the former.
 
@@ -68,45 +69,44 @@ def scene_specs(folder: Path, scene: str) -> list[str]:
 
 def load_one(path) -> object:
     """One checkpoint -> predictor object with ``params_m`` and ``rate`` (dispatch on ``kind``)."""
-    import torch
+    return _from_checkpoint(_load(path), str(path))
 
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"predictor checkpoint not found: {path}")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - torch raises many types for a corrupt file
-        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from e
-    if isinstance(ckpt, dict) and ckpt.get("kind") == "refiner":
-        from swarmrt.predictor.refine import load_refiner
 
-        return load_refiner(path)
-    from swarmrt.predictor.model import load_checkpoint
+def _load(path) -> dict:
+    from swarmrt.checkpoint import load_checkpoint
 
-    model, ck = load_checkpoint(path)
+    return load_checkpoint(path, ("predictor", "refiner"))
+
+
+def _from_checkpoint(ckpt: dict, where: str, sampler: str | None = None) -> object:
+    if ckpt["kind"] == "refiner":
+        from swarmrt.predictor.refine import refiner_from_checkpoint
+
+        return refiner_from_checkpoint(ckpt, sampler, where)
+    from swarmrt.predictor.model import predictor_from_checkpoint
+
+    model = predictor_from_checkpoint(ckpt, where)
     model.params_m = sum(p.numel() for p in model.parameters()) / 1e6
-    model.rate = float(ck.get("rate_hz") or 0.0)
+    model.rate = float(ckpt["extra"].get("rate_hz") or 0.0)
     model.samples = model.cfg.samples if model.multimodal else 1
     return model
 
 
 def load_checkpoint_specs(ckpts: list[str]) -> dict:
-    """``NAME=PATH`` specs -> {NAME: predictor}, each with ``params_m`` and its training ``rate``."""
+    """``NAME=PATH`` specs -> {NAME: predictor}, each with ``params_m`` and its training ``rate``. A refiner
+    checkpoint gives two rows, ``ours-ddim`` and ``ours-ddpm`` (same weights, the two samplers)."""
     out = {}
     for spec in ckpts:
         name, sep, path = spec.partition("=")
         if not sep or not name:
             raise ValueError(f"--ckpt expects NAME=PATH, got {spec!r}")
-        m = load_one(path)
-        if getattr(m, "kind", None) == "refiner" or type(m).__name__ == "Refiner":
-            # one refiner checkpoint gives both Table I rows: ours-ddim and ours-ddpm (same weights)
-            from swarmrt.predictor.refine import load_refiner
-
+        ckpt = _load(path)
+        if ckpt["kind"] == "refiner":
             for sampler in ("ddim", "ddpm"):
-                r = load_refiner(path, sampler=sampler)
+                r = _from_checkpoint(ckpt, path, sampler)
                 out[r.name] = r
             continue
-        out[name] = m
+        out[name] = _from_checkpoint(ckpt, path)
     return out
 
 

@@ -16,43 +16,40 @@ Multimodal nets (``transformer``, ``cvae``, ``gan``) also give ``predict_samples
 -> (B, A, S, 12, 3)`` for best-of-S evaluation; ``predict`` is their deterministic output (top-scoring mode,
 or the latent at its prior mean z = 0).
 
-Checkpoint (``torch.save`` of a dict, written atomically): ``format_version`` (``FORMAT_VERSION``), ``kind``
-(``"predictor"``), ``model_name``, ``config`` (``PredictorConfig`` as a dict), ``state_dict``, ``normalizer``
-({"scale": [3], "res_scale": [3]}),
-``rate_hz`` (frame rate of the training windows, or None), ``data_hash``, ``git_rev`` (or None), ``metrics``.
+Checkpoint: the :mod:`swarmrt.checkpoint` format, kind ``"predictor"``, ``model`` the net name, ``config``
+(``PredictorConfig.to_dict``), ``state_dict`` (this module's, buffers included), ``normalizer`` ({"scale": [3],
+"res_scale": [3]}, the same values as the buffers), ``extra`` {"rate_hz": frame rate of the training windows,
+or None}.
 
 This module imports torch; ``swarmrt.predictor`` (the package) does not.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import subprocess
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
+from pydantic import Field, field_validator
 from torch import nn
 
-from swarmrt.fileio import atomic_open
+from swarmrt import checkpoint
+from swarmrt.config.learned import ModelConfig
 from swarmrt.predictor.keypoints import KP_STEPS, keypoints_to_reference  # noqa: F401 (re-export)
 from swarmrt.predictor.nets import MODEL_NAMES, build_net
 
-FORMAT_VERSION = 2
 
-
-@dataclass
-class PredictorConfig:
+class PredictorConfig(ModelConfig):
     """Model and training settings (saved with the checkpoint). ``lr_milestones``: epochs after which the
-    learning rate is multiplied by ``lr_gamma`` (paper: halved after epoch 5 -> ``(5,)``, ``0.5``)."""
+    learning rate is multiplied by ``lr_gamma`` (paper: halved after epoch 5 -> ``(5,)``, ``0.5``). ``pred``
+    is 12 because the key points sit at future steps 3, 6, 9, 12."""
 
     model: str = "decoupled"
     width: int = 64
     key_width: int = 32
-    obs: int = 8
-    pred: int = 12
+    obs: int = Field(8, ge=2)
+    pred: Literal[12] = 12
     epochs: int = 100
     lr: float = 5e-4
     lr_milestones: tuple[int, ...] = (5,)
@@ -64,38 +61,19 @@ class PredictorConfig:
     aug_rotate: bool = True
     aug_flip: bool = True
     aug_time_reverse: bool = False
-    prior: str = "cv"
-    samples: int = 20
+    prior: Literal["cv", "none"] = "cv"
+    samples: int = Field(20, ge=1)
     latent: int = 8
     kl_weight: float = 0.1
     adv_weight: float = 0.05
-    extra: dict[str, Any] = field(default_factory=dict)
+    extra: dict[str, Any] = {}
 
-    def __post_init__(self):
-        if self.model not in MODEL_NAMES:
-            raise ValueError(
-                f"PredictorConfig.model: unknown {self.model!r} (available: {', '.join(MODEL_NAMES)})"
-            )
-        if self.pred != 12 or self.obs < 2:
-            raise ValueError(f"PredictorConfig: need pred == 12 (key points at {KP_STEPS}) and obs >= 2")
-        if self.prior not in ("cv", "none"):
-            raise ValueError(f"PredictorConfig.prior: {self.prior!r}, need 'cv' or 'none'")
-        if self.samples < 1:
-            raise ValueError(f"PredictorConfig.samples must be >= 1, got {self.samples}")
-        self.lr_milestones = tuple(int(m) for m in self.lr_milestones)
-
-    def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        d["lr_milestones"] = list(self.lr_milestones)
-        return d
-
+    @field_validator("model")
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> PredictorConfig:
-        names = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise ValueError(f"PredictorConfig: unknown keys {unknown}")
-        return cls(**d)
+    def _known_model(cls, name: str) -> str:
+        if name not in MODEL_NAMES:
+            raise ValueError(f"unknown model {name!r} (available: {', '.join(MODEL_NAMES)})")
+        return name
 
 
 def check_inputs(past: np.ndarray, mask: np.ndarray, obs: int) -> tuple[np.ndarray, np.ndarray]:
@@ -264,16 +242,6 @@ class LearnedPredictor(nn.Module):
 
 
 # -- checkpoints ----------------------------------------------------------------------------------------------
-def _git_rev() -> str | None:
-    try:
-        r = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True, text=True, timeout=2
-        )
-        return r.stdout.strip() or None if r.returncode == 0 else None
-    except (OSError, subprocess.SubprocessError):
-        return None
-
-
 def save_checkpoint(
     path,
     model: LearnedPredictor,
@@ -281,47 +249,34 @@ def save_checkpoint(
     data_hash: str | None = None,
     metrics: dict | None = None,
 ) -> Path:
-    """Write the checkpoint dict (see module docstring) atomically (tmp file in the same dir + os.replace)."""
-    path = Path(path)
-    ckpt = {
-        "format_version": FORMAT_VERSION,
-        "kind": "predictor",
-        "model_name": cfg.model,
-        "config": cfg.to_dict(),
-        "state_dict": {k: v.detach().cpu() for k, v in model.state_dict().items()},
-        "normalizer": {"scale": model.scale.tolist(), "res_scale": model.res_scale.tolist()},
-        "rate_hz": model.rate_hz,
-        "data_hash": data_hash,
-        "git_rev": _git_rev(),
-        "metrics": {k: float(v) for k, v in (metrics or {}).items()},
-    }
-    with atomic_open(path, "wb") as f:
-        torch.save(ckpt, f)
-    return path
+    """Write the predictor checkpoint (module docstring) atomically; returns the path."""
+    ckpt = checkpoint.make_checkpoint(
+        "predictor",
+        cfg.model,
+        cfg.to_dict(),
+        {"scale": model.scale.tolist(), "res_scale": model.res_scale.tolist()},
+        model.state_dict(),
+        data_hash=data_hash,
+        metrics={k: float(v) for k, v in (metrics or {}).items()},
+        extra={"rate_hz": model.rate_hz},
+    )
+    return checkpoint.save_checkpoint(path, ckpt)
 
 
 def load_checkpoint(path) -> tuple[LearnedPredictor, dict[str, Any]]:
     """-> (model in eval mode, the checkpoint dict). FileNotFoundError / ValueError with the reason."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"predictor checkpoint not found: {path}")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - torch raises many types for a corrupt file
-        raise ValueError(f"{path}: not a readable predictor checkpoint ({type(e).__name__}: {e})") from e
-    if not isinstance(ckpt, dict) or "format_version" not in ckpt:
-        raise ValueError(f"{path}: not a predictor checkpoint (no format_version)")
-    if ckpt["format_version"] != FORMAT_VERSION:
-        raise ValueError(
-            f"{path}: checkpoint format {ckpt['format_version']}, this code reads {FORMAT_VERSION}"
-        )
-    name = ckpt.get("model_name")
+    ckpt = checkpoint.load_checkpoint(path, "predictor")
+    return predictor_from_checkpoint(ckpt, str(path)), ckpt
+
+
+def predictor_from_checkpoint(ckpt: dict[str, Any], where: str = "predictor checkpoint") -> LearnedPredictor:
+    """A checked predictor checkpoint dict (also the one a refiner embeds) -> model in eval mode."""
+    name = ckpt["model"]
     if name not in MODEL_NAMES:
-        raise ValueError(f"{path}: unknown model {name!r} (available: {', '.join(MODEL_NAMES)})")
-    cfg = PredictorConfig.from_dict(ckpt["config"])
+        raise ValueError(f"{where}: unknown model {name!r} (available: {', '.join(MODEL_NAMES)})")
+    cfg = PredictorConfig.from_dict(ckpt["config"], where=f"{where}: config")
     if cfg.model != name:
-        raise ValueError(f"{path}: model_name {name!r} but config.model {cfg.model!r}")
-    model = LearnedPredictor(cfg, rate_hz=ckpt.get("rate_hz"))
+        raise ValueError(f"{where}: model {name!r} but config.model {cfg.model!r}")
+    model = LearnedPredictor(cfg, rate_hz=ckpt["extra"].get("rate_hz"))
     model.load_state_dict(ckpt["state_dict"])
-    model.eval()
-    return model, ckpt
+    return model.eval()

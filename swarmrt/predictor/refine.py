@@ -9,10 +9,10 @@ cond (24,) = ((past - last) / scale) flattened; local (12, 3) = (C - last) / sca
 of the U-Net); x0 (12, 3) = (D / scale) / ``res_std`` with ``res_std`` (3,) the per-axis std of D / scale on the
 training windows. Agents are refined independently (interaction is the predictor's job); absent agents stay NaN.
 
-Checkpoint (``torch.save`` dict, atomic; load only files you made, ``weights_only=False``): ``format_version``,
-``kind`` = "refiner", ``config`` (RefinerConfig), ``state_dict`` (diffusion net), ``normalizer`` {scale,
-res_std}, ``predictor`` (the whole predictor checkpoint dict, embedded) with ``predictor_path`` and
-``predictor_sha256``, ``rate_hz``, ``data_hash``, ``git_rev``, ``metrics``.
+Checkpoint: the :mod:`swarmrt.checkpoint` format, kind ``"refiner"``, ``model`` "diffusion", ``config``
+(RefinerConfig), ``state_dict`` (the diffusion net), ``normalizer`` {scale, res_std}, ``extra`` {``predictor``:
+the whole predictor checkpoint dict, embedded, so a refiner file is self-contained; ``predictor_path``,
+``predictor_sha256`` of the file it was trained on; ``rate_hz``}.
 
 CLI: ``python -m swarmrt.predictor.refine --predictor CKPT --data DIR --out CKPT [--sampler ddpm|ddim]
 [--steps N] [--set key=value ...]``.
@@ -22,50 +22,44 @@ from __future__ import annotations
 
 import argparse
 import copy
-import dataclasses
 import hashlib
 import math
 import sys
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
 
+from swarmrt import checkpoint
+from swarmrt.config import ConfigError, parse_overrides
+from swarmrt.config.learned import ModelConfig
 from swarmrt.diffusion.ddpm import GaussianDiffusion
 from swarmrt.diffusion.unet import TemporalUNet
-from swarmrt.fileio import atomic_open
-from swarmrt.predictor.model import LearnedPredictor, PredictorConfig, load_checkpoint
+from swarmrt.predictor.model import LearnedPredictor, load_checkpoint, predictor_from_checkpoint
 
-FORMAT_VERSION = 1
 OBS, PRED = 8, 12
 
 
-@dataclass
-class RefinerConfig:
+class RefinerConfig(ModelConfig):
     """Diffusion core (K, beta_max, clip, predict, width), training (lr, steps, batch, val_every) and sampling
     (sampler, ddim_steps, eta, samples S). See :mod:`swarmrt.residual.diffusion` for why ``predict="x0"``."""
 
     K: int = 20
     beta_max: float = 0.8
     clip: float | None = 5.0
-    predict: str = "x0"
+    predict: Literal["x0", "eps"] = "x0"
     width: int = 32
     lr: float = 1e-3
     steps: int = 3000
     batch: int = 256
     val_every: int = 500
-    sampler: str = "ddim"
+    sampler: Literal["ddim", "ddpm"] = "ddim"
     ddim_steps: int = 5
     eta: float = 0.0
     samples: int = 8
     seed: int = 0
     num_threads: int = 1
-
-    def __post_init__(self) -> None:
-        if self.sampler not in ("ddim", "ddpm"):
-            raise ValueError(f"RefinerConfig.sampler: 'ddim' or 'ddpm', got {self.sampler!r}")
 
 
 class Refiner:
@@ -209,51 +203,44 @@ def train_refiner(
 
 
 def save_refiner(path, ref: Refiner, pckpt: dict, ppath: Path, data_hash: str | None, metrics: dict) -> Path:
-    """Write the refiner checkpoint (module docstring) atomically."""
-    from swarmrt.predictor.model import _git_rev
-
-    ckpt = {
-        "format_version": FORMAT_VERSION,
-        "kind": "refiner",
-        "config": dataclasses.asdict(ref.cfg),
-        "state_dict": {k: v.detach().cpu() for k, v in ref.diff.net.state_dict().items()},
-        "normalizer": {"scale": ref.scale.tolist(), "res_std": ref.res_std.tolist()},
-        "predictor": pckpt,
-        "predictor_path": str(ppath),
-        "predictor_sha256": _sha256(ppath) if ppath.is_file() else None,
-        "rate_hz": ref.rate or None,
-        "data_hash": data_hash,
-        "git_rev": _git_rev(),
-        "metrics": {k: float(v) for k, v in metrics.items()},
-    }
-    path = Path(path)
-    with atomic_open(path, "wb") as f:
-        torch.save(ckpt, f)
-    return path
+    """Write the refiner checkpoint (module docstring) atomically; ``pckpt`` is the predictor's checkpoint dict
+    (``model.load_checkpoint``), read from ``ppath``."""
+    ppath = Path(ppath)
+    ckpt = checkpoint.make_checkpoint(
+        "refiner",
+        "diffusion",
+        ref.cfg.to_dict(),
+        {"scale": ref.scale.tolist(), "res_std": ref.res_std.tolist()},
+        ref.diff.net.state_dict(),
+        data_hash=data_hash,
+        metrics={k: float(v) for k, v in metrics.items()},
+        extra={
+            "predictor": pckpt,
+            "predictor_path": str(ppath),
+            "predictor_sha256": _sha256(ppath) if ppath.is_file() else None,
+            "rate_hz": ref.rate or None,
+        },
+    )
+    return checkpoint.save_checkpoint(path, ckpt)
 
 
 def load_refiner(path, sampler: str | None = None) -> Refiner:
     """-> Refiner (eval mode), sampler from the checkpoint unless given. FileNotFoundError / ValueError."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"refiner checkpoint not found: {path}")
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    if (
-        not isinstance(ckpt, dict)
-        or ckpt.get("kind") != "refiner"
-        or ckpt.get("format_version") != FORMAT_VERSION
-    ):
-        raise ValueError(f"{path}: not a refiner checkpoint (kind 'refiner', format {FORMAT_VERSION})")
-    p = ckpt["predictor"]
-    predictor = LearnedPredictor(PredictorConfig.from_dict(p["config"]), rate_hz=p.get("rate_hz"))
-    predictor.load_state_dict(p["state_dict"])
-    cfg = RefinerConfig(**ckpt["config"])
+    return refiner_from_checkpoint(checkpoint.load_checkpoint(path, "refiner"), sampler, str(path))
+
+
+def refiner_from_checkpoint(
+    ckpt: dict, sampler: str | None = None, where: str = "refiner checkpoint"
+) -> Refiner:
+    """A checked refiner checkpoint dict -> Refiner (eval mode) with its embedded predictor."""
+    if sampler is not None and sampler not in ("ddim", "ddpm"):
+        raise ValueError(f"sampler must be 'ddim' or 'ddpm', got {sampler!r}")
+    predictor = predictor_from_checkpoint(ckpt["extra"]["predictor"], f"{where} (embedded predictor)")
+    cfg = RefinerConfig.from_dict(ckpt["config"], where=f"{where}: config")
     ref = Refiner(predictor, cfg, np.asarray(ckpt["normalizer"]["res_std"]))
     ref.diff.net.load_state_dict(ckpt["state_dict"])
     ref.diff.eval()
     if sampler is not None:
-        if sampler not in ("ddim", "ddpm"):
-            raise ValueError(f"sampler must be 'ddim' or 'ddpm', got {sampler!r}")
         ref.sampler = sampler
     return ref
 
@@ -268,18 +255,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="RefinerConfig field")
     ap.add_argument("--quiet", action="store_true")
     a = ap.parse_args(argv)
-    import yaml
-
-    names = {f.name for f in dataclasses.fields(RefinerConfig)}
     values: dict[str, Any] = {"sampler": a.sampler}
-    for s in a.set:
-        key, sep, val = s.partition("=")
-        if not sep or key not in names:
-            ap.error(f"--set {s!r}: expected KEY=VALUE with KEY one of {sorted(names)}")
-        values[key] = yaml.safe_load(val)
-    if a.steps is not None:
-        values["steps"] = a.steps
-    metrics = train_refiner(a.predictor, a.data, a.out, RefinerConfig(**values), progress=not a.quiet)
+    try:
+        values.update(parse_overrides(a.set))
+        if a.steps is not None:
+            values["steps"] = a.steps
+        cfg = RefinerConfig.from_dict(values)
+    except ConfigError as e:
+        print(f"swarmrt train refiner: {e}", file=sys.stderr)
+        return 2
+    metrics = train_refiner(a.predictor, a.data, a.out, cfg, progress=not a.quiet)
     print(f"wrote {a.out}")
     for k, v in metrics.items():
         print(f"  {k}: {v:.4f}" if isinstance(v, float) else f"  {k}: {v}")

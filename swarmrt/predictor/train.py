@@ -37,6 +37,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from swarmrt.config import parse_overrides
 from swarmrt.predictor.model import LearnedPredictor, PredictorConfig, save_checkpoint
 from swarmrt.predictor.nets import MODEL_NAMES
 
@@ -203,20 +204,9 @@ def _load_config_file(path: Path) -> dict:
     return d
 
 
-def _parse_set(items: list[str]) -> dict:
-    import yaml
-
-    out = {}
-    for it in items:
-        k, sep, v = it.partition("=")
-        if not sep:
-            raise ValueError(f"--set expects key=value, got {it!r}")
-        out[k.strip()] = yaml.safe_load(v)
-    return out
-
-
 def build_config(a: argparse.Namespace) -> PredictorConfig:
-    """Config file < explicit flags < --set overrides; ValueError naming an unknown key."""
+    """Config file < explicit flags < --set overrides (``swarmrt.config.parse_overrides``); ConfigError (a
+    ValueError) naming each bad key as the run config does (``bogus: Extra inputs are not permitted``)."""
     d = _load_config_file(a.config) if a.config else {}
     for key, val in (
         ("model", a.model),
@@ -230,7 +220,7 @@ def build_config(a: argparse.Namespace) -> PredictorConfig:
             d[key] = val
     if a.time_reverse:
         d["aug_time_reverse"] = True
-    d.update(_parse_set(a.set))
+    d.update(parse_overrides(a.set))
     return PredictorConfig.from_dict(d)
 
 

@@ -13,50 +13,49 @@ when the model is built or loaded, so a sequence of forecasts is reproducible.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
+from pydantic import Field, ValidationInfo, field_validator
 
+from swarmrt.config.learned import ModelConfig
 from swarmrt.residual.learned import LearnedResidual, Normalizer, ResidualWindows
 
 
-@dataclass
-class DiffusionConfig:
+class DiffusionConfig(ModelConfig):
     """history H, horizon T [ticks]; K diffusion steps; Adam ``lr`` for ``steps`` steps of ``batch`` windows
     (paper: 2e-4, 50k, 256); U-Net ``width`` (channels of the first stage; x1, x2, x2); ``clip``: x0_hat clamp
     in normalised units (None: off); ``predict``: "x0" (default) or "eps" (the paper's eps_theta) -- on synthetic
     drag + wind windows, 300 steps, eps-prediction gave a val RMSE of 2.18 N with DDIM-5 (1.03 N DDPM; zero model
     1.41 N) and x0-prediction 0.21 N with every sampler; sampling: ``sampler``, ``ddim_steps``, ``eta``, ``samples``."""
 
-    history: int = 10
-    horizon: int = 8
+    history: int = Field(10, ge=1)
+    horizon: int = Field(8, ge=1)
     K: int = 20
     beta_max: float = 0.8
     clip: float | None = 5.0
-    predict: str = "x0"
+    predict: Literal["x0", "eps"] = "x0"
     lr: float = 2e-4
     steps: int = 50000
     batch: int = 256
     width: int = 32
-    sampler: str = "ddim"
+    sampler: Literal["ddim", "ddpm"] = "ddim"
     ddim_steps: int = 5
     eta: float = 0.0
-    samples: int = 8
+    samples: int = Field(8, ge=1)
     val_every: int = 1000
     val_max: int = 2000
     seed: int = 0
     num_threads: int = 1
 
-    def __post_init__(self) -> None:
-        if self.sampler not in ("ddim", "ddpm"):
-            raise ValueError(f"DiffusionConfig.sampler: 'ddim' or 'ddpm', got {self.sampler!r}")
-        if not 1 <= self.ddim_steps <= self.K:
-            raise ValueError(f"DiffusionConfig.ddim_steps: 1..K={self.K}, got {self.ddim_steps}")
-        if self.history < 1 or self.horizon < 1 or self.samples < 1:
-            raise ValueError("DiffusionConfig: history, horizon and samples must be >= 1")
+    @field_validator("ddim_steps")
+    @classmethod
+    def _steps_within_k(cls, steps: int, info: ValidationInfo) -> int:
+        K = info.data.get("K")
+        if K is not None and not 1 <= steps <= K:
+            raise ValueError(f"need 1 <= ddim_steps <= K = {K}, got {steps}")
+        return steps
 
 
 class DiffusionResidual(LearnedResidual):
@@ -259,9 +258,5 @@ class DiffusionResidual(LearnedResidual):
 
 
 def config_from_dict(d: dict[str, Any]) -> DiffusionConfig:
-    """DiffusionConfig from a dict; ValueError naming unknown keys."""
-    names = {f.name for f in dataclasses.fields(DiffusionConfig)}
-    unknown = sorted(set(d) - names)
-    if unknown:
-        raise ValueError(f"diffusion residual config: unknown keys {unknown} (known: {sorted(names)})")
-    return DiffusionConfig(**d)
+    """DiffusionConfig from a dict; ConfigError (a ValueError) naming each bad key."""
+    return DiffusionConfig.from_dict(d)

@@ -16,17 +16,19 @@ Training: MSE in normalised units over every (window, row) pair, Adam(``lr``), `
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from pydantic import Field
 
+from swarmrt.config.learned import ModelConfig
 from swarmrt.residual.learned import LearnedResidual, Normalizer, ResidualWindows
 
 
-@dataclass
-class DNNConfig:
-    history: int = 1
+class DNNConfig(ModelConfig):
+    """``history`` >= 1 because u_(t-1), the last row of ``hist``, is an input."""
+
+    history: int = Field(1, ge=1)
     horizon: int = 8
     hidden: tuple[int, ...] = (64, 64, 64)
     lipschitz: float = 4.0
@@ -37,11 +39,6 @@ class DNNConfig:
     weight_decay: float = 0.0
     seed: int = 0
     num_threads: int = 1
-
-    def __post_init__(self) -> None:
-        self.hidden = tuple(int(h) for h in self.hidden)
-        if self.history < 1:
-            raise ValueError(f"dnn.history must be >= 1 (u_(t-1) is an input), got {self.history}")
 
 
 def _net(cfg: DNNConfig):

@@ -15,40 +15,35 @@ output axis and a small set of representative training points selected from the 
   marginal-likelihood optimiser (L-BFGS-B, ``n_restarts`` restarts);
 * output: the GP predictive mean and std (``return_std``, which includes the fitted white noise) in N.
 
-scikit-learn is needed only to fit: the checkpoint stores plain arrays (the selected points, per axis the kernel
-hyper-parameters, ``alpha_`` and the target normalisation of ``normalize_y``; the Cholesky factor is recomputed
-on load, as its inverse) and forecasting evaluates the GP posterior in numpy (checked against scikit-learn's ``predict``).
+scikit-learn is needed only to fit: the checkpoint stores arrays (as float64 tensors: the selected points, per
+axis the kernel hyper-parameters, ``alpha_`` and the target normalisation of ``normalize_y``; the Cholesky factor
+is recomputed on load, as its inverse) and forecasting evaluates the GP posterior in numpy (checked against
+scikit-learn's ``predict``).
 """
 
 from __future__ import annotations
 
 import time
 import warnings
-from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+from pydantic import Field
 
+from swarmrt.config.learned import ModelConfig
 from swarmrt.residual.learned import LearnedResidual, Normalizer, ResidualWindows
 
 
-@dataclass
-class GPConfig:
+class GPConfig(ModelConfig):
     history: int = 0
     horizon: int = 8
-    n_points: int = 200
-    select: str = "nearest"  # nearest | mean
+    n_points: int = Field(200, ge=2)
+    select: Literal["nearest", "mean"] = "nearest"
     max_fit_rows: int = 50000
     n_restarts: int = 1
     length_scale: float = 1.0
     noise_level: float = 0.5
     seed: int = 0
-
-    def __post_init__(self) -> None:
-        if self.select not in ("nearest", "mean"):
-            raise ValueError(f"gp.select must be 'nearest' or 'mean', got {self.select!r}")
-        if self.n_points < 2:
-            raise ValueError(f"gp.n_points must be >= 2, got {self.n_points}")
 
 
 class GPResidual(LearnedResidual):

@@ -22,19 +22,19 @@ Linear(d_model -> 3); generation caches keys/values (exact for causal attention)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from pydantic import Field, ValidationInfo, field_validator
 
+from swarmrt.config.learned import ModelConfig
 from swarmrt.residual.learned import LearnedResidual, Normalizer, ResidualWindows
 
 N_TOKEN = 16
 
 
-@dataclass
-class GPTConfig:
-    history: int = 10
+class GPTConfig(ModelConfig):
+    history: int = Field(10, ge=1)
     horizon: int = 8
     d_model: int = 32
     n_heads: int = 2
@@ -48,13 +48,13 @@ class GPTConfig:
     seed: int = 0
     num_threads: int = 1
 
-    def __post_init__(self) -> None:
-        if self.history < 1:
-            raise ValueError(f"gpt.history must be >= 1, got {self.history}")
-        if self.d_model % self.n_heads:
-            raise ValueError(
-                f"gpt.d_model ({self.d_model}) must be a multiple of gpt.n_heads ({self.n_heads})"
-            )
+    @field_validator("n_heads")
+    @classmethod
+    def _heads_divide_width(cls, n_heads: int, info: ValidationInfo) -> int:
+        d_model = info.data.get("d_model")
+        if n_heads < 1 or (d_model is not None and d_model % n_heads):
+            raise ValueError(f"d_model ({d_model}) must be a multiple of n_heads ({n_heads})")
+        return n_heads
 
 
 def _net(cfg: GPTConfig):

@@ -2,16 +2,18 @@
 
 Shapes follow :mod:`swarmrt.residual.base`: hist (B, H, 15), plan (B, T, 6), target (B, T, 3) [N].
 
-Checkpoint (``torch.save`` of a dict, written atomically; loaded with ``weights_only=False``, so only load
-checkpoints you made): ``format_version``, ``model`` (registry name), ``config`` (the model's config dataclass
-as a dict), ``state`` (whatever ``get_state`` returns: tensors, arrays, numbers), ``normalizer``
-(``Normalizer.to_dict``), ``data_hash``, ``git_rev``, ``metrics``. Importing this module does not import torch.
+Checkpoint: the :mod:`swarmrt.checkpoint` format, kind ``"residual"``, ``model`` (registry name), ``config``
+(the model's ``ModelConfig.to_dict``), ``state_dict`` (what ``get_state`` returns: tensors, arrays and numbers;
+arrays are stored as tensors), ``normalizer`` (``Normalizer.to_dict``). Loaded with ``weights_only=True``: every
+agent process loads one, so a checkpoint must not be able to run code. Importing this module does not import
+torch.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -19,8 +21,6 @@ from typing import Any, ClassVar
 import numpy as np
 
 from swarmrt.residual.base import check_condition
-
-FORMAT_VERSION = 1
 
 
 @dataclass
@@ -93,8 +93,9 @@ class Normalizer:
 
 
 class LearnedResidual(ABC):
-    """Base of gp / dnn / gpt / diffusion. Subclasses set ``name`` and ``Config`` (a dataclass with at least
-    ``history: int`` and ``horizon: int``) and implement ``fit``, ``_forecast``, ``get_state``, ``set_state``."""
+    """Base of gp / dnn / gpt / diffusion. Subclasses set ``name`` and ``Config`` (a ``ModelConfig`` with at
+    least ``history: int`` and ``horizon: int``) and implement ``fit``, ``_forecast``, ``get_state``,
+    ``set_state``."""
 
     name: ClassVar[str]
     Config: ClassVar[type]
@@ -125,42 +126,36 @@ class LearnedResidual(ABC):
 
 
 def save_residual(path: str | Path, model: LearnedResidual, data_hash: str | None, metrics: dict) -> None:
-    import torch
+    """Write ``model``'s checkpoint (module docstring) atomically."""
+    from swarmrt import checkpoint
 
-    from swarmrt.fileio import atomic_open
-    from swarmrt.provenance import git_revision
-
-    payload = {
-        "format_version": FORMAT_VERSION,
-        "model": model.name,
-        "config": dataclasses.asdict(model.cfg),
-        "state": model.get_state(),
-        "normalizer": model.normalizer.to_dict() if model.normalizer else None,
-        "data_hash": data_hash,
-        "git_rev": git_revision(),
-        "metrics": metrics,
-    }
-    with atomic_open(Path(path), "wb") as fh:
-        torch.save(payload, fh)
+    if model.normalizer is None:
+        raise RuntimeError(f"{model.name} residual model is not fitted: nothing to save")
+    ckpt = checkpoint.make_checkpoint(
+        "residual",
+        model.name,
+        model.cfg.to_dict(),
+        model.normalizer.to_dict(),
+        model.get_state(),
+        data_hash=data_hash,
+        metrics=metrics,
+    )
+    checkpoint.save_checkpoint(path, ckpt)
 
 
 def load_residual(
-    path: str | Path, registry: dict[str, type[LearnedResidual]]
+    path: str | Path, registry: Mapping[str, type[LearnedResidual]]
 ) -> tuple[LearnedResidual, dict]:
-    """(model, raw checkpoint dict). Clear errors for a missing file, another format or an unknown model."""
-    import torch
+    """(model, checkpoint dict). Clear errors for a missing file, another format or kind, an unknown model."""
+    from swarmrt import checkpoint
 
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"residual checkpoint {path} does not exist")
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    if not isinstance(ckpt, dict) or ckpt.get("format_version") != FORMAT_VERSION:
-        raise ValueError(f"{path}: not a swarmrt residual checkpoint (format_version {FORMAT_VERSION})")
+    ckpt = checkpoint.load_checkpoint(path, "residual")
     cls = registry.get(ckpt["model"])
     if cls is None:
         raise ValueError(
             f"{path}: unknown residual model {ckpt['model']!r} (available: {', '.join(registry)})"
         )
-    model = cls(cls.Config(**ckpt["config"]), Normalizer.from_dict(ckpt["normalizer"]))
-    model.set_state(ckpt["state"])
+    cfg = cls.Config.from_dict(ckpt["config"], where=f"{path}: config")
+    model = cls(cfg, Normalizer.from_dict(ckpt["normalizer"]))
+    model.set_state(ckpt["state_dict"])
     return model, ckpt

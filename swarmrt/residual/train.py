@@ -2,8 +2,9 @@
 
 Windows come from the dataset's control log (:func:`swarmrt.residual.data.windows_from_dataset`): the train
 split to fit, the val split for model selection, and the test split for the final report. The model's Config
-dataclass takes its defaults, then ``--config FILE.yaml`` (a mapping of Config fields), then ``--set key=value``
-(values parsed as YAML), then ``--history`` / ``--horizon``; unknown keys are refused by name. Prints the
+(a pydantic ``ModelConfig``) takes its defaults, then ``--config FILE.yaml`` (a mapping of Config fields), then
+``--set key=value`` (``swarmrt.config.parse_overrides``: values parsed as YAML), then ``--history`` /
+``--horizon``; bad keys are refused by name, in the run config's words. Prints the
 val/test force RMSE [N] (vector RMSE, :func:`swarmrt.residual.data.rmse`) of the model against the zero model
 and against holding the last observed Delta, and writes the checkpoint atomically
 (:func:`swarmrt.residual.learned.save_residual`) with the dataset's content hash and these metrics.
@@ -16,44 +17,31 @@ Example::
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 from pathlib import Path
 
 import yaml
 
+from swarmrt.config import parse_overrides
 from swarmrt.residual import MODELS, residual_class
 
 
 def build_config(cls: type, file: str | None, sets: list[str], history: int | None, horizon: int | None):
-    """The model's Config from defaults < YAML file < ``--set`` < --history/--horizon; ValueError naming a bad key."""
-    Config = cls.Config
-    names = [f.name for f in dataclasses.fields(Config)]
+    """The model's Config from defaults < YAML file < ``--set`` < --history/--horizon; ConfigError (a
+    ValueError) naming each bad key (``n_pionts: Extra inputs are not permitted``)."""
     values: dict = {}
     if file:
         loaded = yaml.safe_load(Path(file).read_text()) or {}
         if not isinstance(loaded, dict):
             raise ValueError(f"--config {file}: expected a mapping of {cls.name} config keys")
         values.update(loaded)
-    for s in sets:
-        key, sep, val = s.partition("=")
-        if not sep or not key.strip():
-            raise ValueError(f"--set {s!r}: expected key=value")
-        values[key.strip()] = yaml.safe_load(val)
+    values.update(parse_overrides(sets))
     if history is not None:
         values["history"] = history
     if horizon is not None:
         values["horizon"] = horizon
-    bad = [k for k in values if k not in names]
-    if bad:
-        raise ValueError(
-            f"{cls.name} config: unknown key(s) {', '.join(map(repr, bad))} (valid: {', '.join(names)})"
-        )
-    try:
-        return Config(**values)
-    except TypeError as exc:
-        raise ValueError(f"{cls.name} config: {exc}") from None
+    return cls.Config.from_dict(values)
 
 
 def _fmt(m: dict) -> str:
@@ -129,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     print(
         f"{args.model}: H={H} T={T}; windows train {len(train)}, val {len(splits['val'])}, "
-        f"test {len(splits['test'])}; config {json.dumps(dataclasses.asdict(cfg))}",
+        f"test {len(splits['test'])}; config {json.dumps(cfg.to_dict())}",
         file=sys.stderr,
     )
     if not len(train):

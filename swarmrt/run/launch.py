@@ -2,8 +2,9 @@
 
 Each child is ``python -m sim|agents|swarmrt.run.supervisor`` (fork+exec, never a bare fork after zenoh is
 loaded), with its own zenoh peer session on loopback: multicast scouting off, each listening on its own
-port and connecting to every process started before it. Logs go to ``OUT/logs/<name>.log``. A child
-that exits non-zero fails the run: the launcher names it, prints the tail of its log and stops the rest.
+port and connecting to every process started before it. Each child's stdout and stderr (its log lines,
+see :mod:`swarmrt.logs`; ``--log-level`` is passed on) go to ``OUT/logs/<name>.log``. A child that exits
+non-zero fails the run: the launcher logs its name and the tail of its log and stops the rest.
 Ctrl-C / SIGTERM stops every child (SIGTERM, then SIGKILL after 5 s); children also get SIGTERM if the
 launcher dies (PR_SET_PDEATHSIG), so no process is left behind.
 """
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import signal
 import socket
@@ -21,9 +23,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from swarmrt import logs
 from swarmrt.config import ConfigError, ResidualChoice, RunConfig, dump_config, load_config
 from swarmrt.fileio import atomic_write_text
 from swarmrt.residual import NO_CHECKPOINT
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -54,8 +59,12 @@ def tail(path: Path, n: int = 25) -> str:
 
 
 class Launcher:
-    def __init__(self, cfg: RunConfig, out: Path, quiet: bool = False) -> None:
+    """``log_level`` is passed to every child as ``--log-level`` (default: the level of this process's
+    :func:`swarmrt.logs.setup`, INFO if none)."""
+
+    def __init__(self, cfg: RunConfig, out: Path, quiet: bool = False, log_level: str | None = None) -> None:
         self.cfg, self.out, self.quiet = cfg, Path(out), quiet
+        self.log_level = log_level or logs.current_level()
         self.children: list[Child] = []
         self.ports: dict[str, int] = {}  # child name -> its loopback listen port
 
@@ -72,14 +81,15 @@ class Launcher:
         cmd = [sys.executable, "-m", module, "--config", str(cfg_path), "--listen", f"tcp/127.0.0.1:{port}"]
         for p in earlier:
             cmd += ["--connect", f"tcp/127.0.0.1:{p}"]
-        cmd += extra
+        cmd += [*extra, "--log-level", self.log_level]
         self.ports[name] = port
-        log = self.out / "logs" / f"{name}.log"
-        fh = open(log, "wb")
+        log_path = self.out / "logs" / f"{name}.log"
+        fh = open(log_path, "wb")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
         fh.close()
-        self.children.append(Child(name, role, proc, log))
+        self.children.append(Child(name, role, proc, log_path))
+        log.debug("started %s (pid %d): %s", name, proc.pid, " ".join(cmd))
 
     def start(self) -> None:
         cfg = self.cfg
@@ -146,26 +156,35 @@ class Launcher:
                 if rc is None:
                     running += 1
                 elif rc != 0:
-                    print(
-                        f"swarmrt: {c.name} (pid {c.proc.pid}) exited with code {rc}; last lines of {c.log}:\n"
-                        f"{tail(c.log)}",
-                        file=sys.stderr,
+                    log.error(
+                        "%s (pid %d) exited with code %d, stopping the others; last lines of %s:\n%s",
+                        c.name,
+                        c.proc.pid,
+                        rc,
+                        c.log,
+                        tail(c.log),
                     )
                     self.stop()
                     return 1
             if running == 0:
+                log.debug("all %d processes exited 0", len(self.children))
                 return 0
             time.sleep(0.05)
 
     def stop(self, grace_s: float = 5.0) -> None:
-        for c in self.children:
-            if c.proc.poll() is None:
-                c.proc.send_signal(signal.SIGTERM)
+        running = [c for c in self.children if c.proc.poll() is None]
+        if running:
+            log.info("stopping %s (SIGTERM)", ", ".join(c.name for c in running))
+        for c in running:
+            c.proc.send_signal(signal.SIGTERM)
         deadline = time.monotonic() + grace_s
         for c in self.children:
             try:
                 c.proc.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                log.warning(
+                    "%s (pid %d) still running %g s after SIGTERM: SIGKILL", c.name, c.proc.pid, grace_s
+                )
                 c.proc.kill()
                 c.proc.wait()
 
@@ -191,10 +210,10 @@ def preflight_residuals(cfg: RunConfig) -> RunConfig:
     first = next(iter(missing.values()))
     if not cfg.agent.residual_fallback:
         raise ConfigError(f"agent.residual_ckpt: {first} (set agent.residual_fallback=true to fly nominal)")
-    print(
-        f"swarmrt: residual model unavailable for UAV(s) {sorted(missing)} ({first}); "
-        "falling back to nominal DNMPC (zero residual) for them",
-        file=sys.stderr,
+    log.warning(
+        "residual model unavailable for UAV(s) %s (%s); falling back to nominal DNMPC (zero residual) for them",
+        sorted(missing),
+        first,
     )
     per = dict(cfg.agent.residual_per_uav)
     for uav in missing:
@@ -202,13 +221,13 @@ def preflight_residuals(cfg: RunConfig) -> RunConfig:
     return cfg.model_copy(update={"agent": cfg.agent.model_copy(update={"residual_per_uav": per})})
 
 
-def run(cfg: RunConfig, out: Path) -> int:
+def run(cfg: RunConfig, out: Path, log_level: str | None = None) -> int:
     try:
         cfg = preflight_residuals(cfg)
     except ConfigError as exc:
         print(f"swarmrt: config error: {exc}", file=sys.stderr)
         return 2
-    launcher = Launcher(cfg, out)
+    launcher = Launcher(cfg, out, log_level=log_level)
 
     def _terminate(signum, frame):  # noqa: ARG001
         raise KeyboardInterrupt
@@ -223,7 +242,7 @@ def run(cfg: RunConfig, out: Path) -> int:
         )
         rc = launcher.wait()
     except KeyboardInterrupt:
-        print("swarmrt: interrupted, stopping all processes", file=sys.stderr)
+        log.warning("interrupted, stopping all processes")
         launcher.stop()
         return 130
     finally:
@@ -236,7 +255,7 @@ def run(cfg: RunConfig, out: Path) -> int:
 def _summary(out: Path) -> None:
     path = out / "metrics.json"
     if not path.is_file():
-        print(f"swarmrt: no metrics.json in {out}", file=sys.stderr)
+        log.warning("no metrics.json in %s", out)
         return
     m = json.loads(path.read_text())
     lk = m.get("links", {})
@@ -262,7 +281,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"swarmrt: config error: {exc}", file=sys.stderr)
         return 2
-    return run(cfg, args.out or _default_out(Path(args.config).stem))
+    return run(cfg, args.out or _default_out(Path(args.config).stem), getattr(args, "log_level", None))
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -271,7 +290,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"swarmrt: config error: {exc}", file=sys.stderr)
         return 2
-    return run(cfg, args.out or _default_out("demo"))
+    return run(cfg, args.out or _default_out("demo"), getattr(args, "log_level", None))
 
 
 def add_run_parser(sub) -> None:
@@ -290,6 +309,7 @@ def add_run_parser(sub) -> None:
         help="override a config key, e.g. --set links.default.loss=0.2 (repeatable)",
     )
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<time>-<config>)")
+    logs.add_argument(p, default=argparse.SUPPRESS)  # also passed on to every child
     p.set_defaults(func=_cmd_run)
 
 
@@ -303,4 +323,5 @@ def add_demo_parser(sub) -> None:
     )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<time>-demo)")
+    logs.add_argument(p, default=argparse.SUPPRESS)  # also passed on to every child
     p.set_defaults(func=_cmd_demo)

@@ -2,8 +2,8 @@
 
 A Python zenoh session opened in ``mode: "router"`` routes for the drones' client sessions (no ``zenohd``
 is needed). The process declares the liveliness token ``keys.alive(swarm, "router", "router")`` so any
-process can see that the router is up, prints one line, and runs until SIGINT/SIGTERM, then closes the
-session and exits 0.
+process can see that the router is up, logs one line (``swarmrt router up: ...``, on stderr like every log
+line; ``--log-level``), and runs until SIGINT/SIGTERM, then closes the session and exits 0.
 
 ``--listen tcp/127.0.0.1:PORT`` (repeatable) opens a router on those endpoints without a file (tests); with
 both, the file is the base and ``--listen`` replaces its ``listen/endpoints``.
@@ -12,12 +12,16 @@ both, the file is the base and ``--listen`` replaces its ``listen/endpoints``.
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import time
 
 from bus_schemas import keys
+from swarmrt import logs
 from swarmrt.bus import Bus, BusConfig
 from swarmrt.procargs import Stop
+
+log = logging.getLogger("swarmrt.run.router")  # not __name__: it runs as __main__
 
 
 def router_config(zenoh_config: str | None = None, listen: list[str] | None = None) -> BusConfig:
@@ -38,11 +42,11 @@ def main(bus_cfg: BusConfig, swarm: str = "default", poll_s: float = 0.1) -> int
     with Bus(bus_cfg) as bus:
         token = bus.declare_token(token_key)
         where = bus_cfg.listen or [f"see {bus_cfg.config_file}"]
-        print(f"swarmrt router up: swarm={swarm} listen={','.join(where)} token={token_key}", flush=True)
+        log.info("swarmrt router up: swarm=%s listen=%s token=%s", swarm, ",".join(where), token_key)
         while not stop.requested:
             time.sleep(poll_s)
         token.undeclare()
-    print("swarmrt router: stopped", flush=True)
+    log.info("swarmrt router: stopped")
     return 0
 
 
@@ -54,7 +58,9 @@ if __name__ == "__main__":
     parser.add_argument("--zenoh-config", default=None, help="router JSON5 (e.g. deploy/zenoh/router.json5)")
     parser.add_argument("--listen", action="append", default=[], help="endpoint, e.g. tcp/0.0.0.0:7447")
     parser.add_argument("--swarm", default="default", help="swarm id of the liveliness token")
+    logs.add_argument(parser)
     ns = parser.parse_args()
+    logs.setup(ns.log_level, role="router")
     try:
         cfg = router_config(ns.zenoh_config, ns.listen)
         keys.swarm_prefix(ns.swarm)

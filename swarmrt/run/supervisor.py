@@ -9,6 +9,7 @@ arrived (or ``supervisor.final_timeout_s`` passed).
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 import time
@@ -17,12 +18,15 @@ from pathlib import Path
 import numpy as np
 
 from bus_schemas import AgentReport, AgentStatus, DroneState, FormationMetrics, Header, RunControl, keys
+from swarmrt import logs
 from swarmrt.bus import Bus
 from swarmrt.config import RunConfig
 from swarmrt.metrics import LiveMetrics
 from swarmrt.procargs import ProcessArgs, Stop, add_common, die_with_parent, resolve
 from swarmrt.run.report import assemble, formation_metrics
 from swarmrt.run.runlog import write_run_folder
+
+log = logging.getLogger("swarmrt.run.supervisor")  # not __name__: it runs as __main__
 
 
 class Supervisor:
@@ -49,6 +53,14 @@ class Supervisor:
         d_ref = self.scenario.reference.d_ref()
         live = LiveMetrics(d_ref, skip=int(round(1.0 / self.cfg.nmpc.dt)))
         wall0, next_print, next_k, done_at, wall_s = time.monotonic(), 0.0, 0, None, None
+        log.info(
+            "start-up: swarm=%s n_uav=%d ticks=%d out=%s pid=%d; ready, waiting for the sim",
+            sw,
+            self.M,
+            self.K,
+            self.out,
+            os.getpid(),
+        )
         while not (stop is not None and stop.requested):
             for _, s, _ in states.drain():
                 if 0 <= s.k <= self.K and 0 <= s.uav < self.M:
@@ -56,6 +68,7 @@ class Supervisor:
             while next_k <= self.K and np.all(np.isfinite(self.pos[next_k])):
                 tk = self.t[next_k]
                 live.update(tk, self.pos[next_k], self._ref(np.array([tk]))[0])
+                logs.set_sim_time(float(tk))
                 next_k += 1
             for _, st, _ in status.drain():
                 self.statuses[st.uav] = st
@@ -65,9 +78,16 @@ class Supervisor:
                 self.sim_pid = c.pid
                 if c.event == "start":
                     wall0 = time.monotonic()  # wall time counts from tick 0, not from process start-up
+                    log.info("sim (pid %d) started the run", c.pid)
                 if c.event == "done":
                     done_at = time.monotonic()
                     wall_s = done_at - wall0
+                    log.info(
+                        "sim done at tick %d; waiting up to %g s for %d final reports",
+                        c.k,
+                        self.cfg.supervisor.final_timeout_s,
+                        self.M - len(self.reports),
+                    )
             now = time.monotonic()
             if now >= next_print and live.ticks:
                 next_print = now + self.cfg.supervisor.print_every_s
@@ -88,6 +108,8 @@ class Supervisor:
             ):
                 break
             time.sleep(0.002 if done_at is None else 0.01)
+        if stop is not None and stop.requested:
+            log.warning("stop requested (signal): writing what arrived so far")
         for _, s, _ in states.drain():
             if 0 <= s.k <= self.K and 0 <= s.uav < self.M:
                 self.pos[s.k, s.uav], self.t[s.k] = s.pos, s.t
@@ -97,8 +119,12 @@ class Supervisor:
         token.undeclare()
         missing = sorted(set(range(self.M)) - set(self.reports))
         if missing:
-            print(f"[supervisor] no final report from UAV(s) {missing}", file=sys.stderr)
-        return 0 if not missing and done_at is not None else 4
+            log.warning("no final report from UAV(s) %s", missing)
+        if done_at is None:
+            log.warning("the sim never announced the end of the run")
+        rc = 0 if not missing and done_at is not None else 4
+        log.info("shutting down (exit %d)", rc)
+        return rc
 
     def _agents_line(self) -> str:
         """Link loss, deadline misses, decode errors and stale neighbours from the latest heartbeats."""
@@ -149,15 +175,14 @@ class Supervisor:
             plots=bool(ok.any()),
         )
         if not ok.any():
-            print(
-                f"[supervisor] no complete tick was received; wrote {self.out}/metrics.json without plots",
-                file=sys.stderr,
-            )
+            log.warning("no complete tick was received; wrote %s/metrics.json without plots", self.out)
             return
-        print(
-            f"[supervisor] wrote {self.out}/metrics.json: formation RMSE {form['formation_rmse_m']:.4f} m, "
-            f"tracking RMSE {form['tracking_rmse_m']:.4f} m, min separation {form['min_separation_m']:.3f} m",
-            flush=True,
+        log.info(
+            "wrote %s/metrics.json: formation RMSE %.4f m, tracking RMSE %.4f m, min separation %.3f m",
+            self.out,
+            form["formation_rmse_m"],
+            form["tracking_rmse_m"],
+            form["min_separation_m"],
         )
 
 
@@ -175,4 +200,4 @@ if __name__ == "__main__":
     add_common(parser)
     parser.add_argument("--out", type=Path, required=True, help="run folder to write")
     ns = parser.parse_args()
-    sys.exit(main(resolve(ns), ns.out))
+    sys.exit(main(resolve(ns, role="supervisor"), ns.out))

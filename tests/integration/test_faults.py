@@ -32,13 +32,14 @@ def _ticks_logged(out) -> bool:
     return log.exists() and "[supervisor] t=" in log.read_text()
 
 
-def test_crashed_child_fails_the_run_with_its_name_and_log_tail(launch, capsys):
+def test_crashed_child_fails_the_run_with_its_name_and_log_tail(launch, caplog):
     launcher, _, out = launch("duration_s=30")
     wait_for(lambda: _ticks_logged(out), 60, "the run to start")
     victim = next(c for c in launcher.children if c.name == "agent1")
     victim.proc.send_signal(signal.SIGKILL)
-    assert launcher.wait() == 1
-    err = capsys.readouterr().err
+    with caplog.at_level("ERROR", logger="swarmrt.run.launch"):
+        assert launcher.wait() == 1
+    err = "\n".join(r.getMessage() for r in caplog.records if r.levelname == "ERROR")
     assert "agent1" in err and f"pid {victim.proc.pid}" in err and "last lines of" in err
     assert not children_alive(launcher)
 

@@ -32,7 +32,8 @@ SWARM = "deploytest"
 
 
 def _readline(proc: subprocess.Popen, timeout: float) -> str:
-    """One stdout line of ``proc`` within ``timeout`` s (TimeoutError / EOFError otherwise)."""
+    """One stdout line of ``proc`` (started with stderr=STDOUT) within ``timeout`` s (TimeoutError / EOFError
+    otherwise)."""
     assert proc.stdout is not None
     fd, buf = proc.stdout.fileno(), b""
     deadline = time.monotonic() + timeout
@@ -115,7 +116,9 @@ def test_router_process(free_port: Callable[[], int], use_file: bool) -> None:
     cmd = [sys.executable, "-m", "swarmrt.run.router", "--listen", endpoint, "--swarm", SWARM]
     if use_file:
         cmd += ["--zenoh-config", str(DEPLOY / "zenoh" / "router.json5")]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stdin=subprocess.DEVNULL, bufsize=0)
+    proc = subprocess.Popen(  # the "router up" line is a log line, on stderr
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, bufsize=0
+    )
     try:
         assert "router up" in _readline(proc, timeout=30)
         token = keys.alive(SWARM, "router", "router")
@@ -159,6 +162,7 @@ def test_lab_topology_through_router(free_port: Callable[[], int], tmp_path: Pat
         [sys.executable, "-m", "swarmrt.run.router", "--listen", endpoint, "--swarm", "lab"],
         cwd=ROOT,
         stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
         stdin=subprocess.DEVNULL,
         bufsize=0,
     )

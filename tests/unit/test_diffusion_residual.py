@@ -59,7 +59,7 @@ def test_unfitted_and_bad_input():
         m.forecast(np.zeros((1, H, 15)), np.zeros((1, T, 6)))
     with pytest.raises(ValueError, match="sampler"):
         DiffusionConfig(sampler="euler")
-    with pytest.raises(ValueError, match="unknown keys"):
+    with pytest.raises(ValueError, match="widht: Extra inputs are not permitted"):
         config_from_dict({"widht": 3})
 
 

@@ -46,7 +46,7 @@ def test_eth_ucy_per_scene_training_and_eval(fake_real, tmp_path):
             + ["--set", "samples=4", "--out", str(ck / f"{name}-hotel.pt")]
         )
         assert rc == 0
-    assert torch.load(ck / "ours-hotel.pt", weights_only=True)["rate_hz"] == pytest.approx(2.5)
+    assert torch.load(ck / "ours-hotel.pt", weights_only=True)["extra"]["rate_hz"] == pytest.approx(2.5)
     js = tmp_path / "t.json"
     rc = main(
         ["eval", "prediction", "--real", str(fake_real), "--eth-ckpt-dir", str(ck), "--samples", "4"]

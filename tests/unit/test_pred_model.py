@@ -122,7 +122,8 @@ def test_checkpoint_round_trip(tmp_path):
     m, _ = train(w, None, tiny("coupled", epochs=1), progress=False)
     path = save_checkpoint(tmp_path / "p.pt", m, m.cfg, data_hash="abc", metrics={"val_ade": 0.5})
     m2, ck = load_checkpoint(path)
-    assert ck["model_name"] == "coupled" and ck["data_hash"] == "abc" and ck["metrics"]["val_ade"] == 0.5
+    assert ck["kind"] == "predictor" and ck["model"] == "coupled" and ck["metrics"]["val_ade"] == 0.5
+    assert ck["provenance"]["data_hash"] == "abc" and ck["extra"]["rate_hz"] == RATE
     assert m2.cfg == m.cfg and m2.rate_hz == RATE
     torch.testing.assert_close(m2.scale, m.scale)
     np.testing.assert_array_equal(m.predict(w.past, w.mask, RATE), m2.predict(w.past, w.mask, RATE))
@@ -136,9 +137,9 @@ def test_checkpoint_errors(tmp_path):
     path = save_checkpoint(tmp_path / "p.pt", m, m.cfg)
     ck = torch.load(path, weights_only=True)
     torch.save({**ck, "format_version": 99}, tmp_path / "v.pt")
-    with pytest.raises(ValueError, match="format 99"):
+    with pytest.raises(ValueError, match="format version 99 is not supported"):
         load_checkpoint(tmp_path / "v.pt")
-    torch.save({**ck, "model_name": "nope"}, tmp_path / "u.pt")
+    torch.save({**ck, "model": "nope"}, tmp_path / "u.pt")
     with pytest.raises(ValueError, match="unknown model 'nope'"):
         load_checkpoint(tmp_path / "u.pt")
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
@@ -221,5 +222,5 @@ def test_cli_main_writes_checkpoint(tmp_path, monkeypatch, capsys):
     )
     assert rc == 0 and [c[2] for c in calls] == ["train", "val"]
     m, ck = load_checkpoint(out)
-    assert ck["model_name"] == "tcn" and set(ck["metrics"]) == {"val_ade", "val_fde", "best_epoch"}
-    assert len(ck["data_hash"]) == 16 and "wrote" in capsys.readouterr().out
+    assert ck["model"] == "tcn" and set(ck["metrics"]) == {"val_ade", "val_fde", "best_epoch"}
+    assert len(ck["provenance"]["data_hash"]) == 16 and "wrote" in capsys.readouterr().out

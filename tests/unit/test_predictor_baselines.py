@@ -158,14 +158,24 @@ def test_multimodal_checkpoint_round_trip_and_registry(tmp_path):
 
 
 def test_refiner_checkpoints_dispatch_to_refine(tmp_path, monkeypatch):
+    from swarmrt import checkpoint
+
     seen = []
-    fake = types.SimpleNamespace(
-        load_refiner=lambda p: seen.append(p) or types.SimpleNamespace(params_m=0.1, rate=10.0)
+
+    def fake(ckpt, sampler=None, where=""):
+        seen.append((ckpt["kind"], sampler, where))
+        return types.SimpleNamespace(params_m=0.1, rate=10.0, name=f"ours-{sampler}")
+
+    monkeypatch.setitem(
+        sys.modules, "swarmrt.predictor.refine", types.SimpleNamespace(refiner_from_checkpoint=fake)
     )
-    monkeypatch.setitem(sys.modules, "swarmrt.predictor.refine", fake)
-    torch.save({"kind": "refiner", "format_version": 1}, tmp_path / "r.pt")
-    out = load_checkpoint_specs([f"ours-ddim={tmp_path / 'r.pt'}"])
-    assert seen == [tmp_path / "r.pt"] and out["ours-ddim"].rate == 10.0
+    m = LearnedPredictor(tiny("decoupled"), rate_hz=RATE)
+    pred = checkpoint.load_checkpoint(save_checkpoint(tmp_path / "p.pt", m, m.cfg), "predictor")
+    ck = checkpoint.make_checkpoint("refiner", "diffusion", {}, {}, {}, extra={"predictor": pred})
+    path = checkpoint.save_checkpoint(tmp_path / "r.pt", ck)
+    out = load_checkpoint_specs([f"refiner={path}"])
+    assert [s[:2] for s in seen] == [("refiner", "ddim"), ("refiner", "ddpm")]
+    assert set(out) == {"ours-ddim", "ours-ddpm"} and out["ours-ddim"].rate == 10.0
 
 
 def test_gflops_counted_for_learned_models_only():

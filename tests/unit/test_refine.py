@@ -64,8 +64,13 @@ def test_round_trip_and_sampler(refiner, tmp_path):
 
     _, pckpt = load_checkpoint(ppath)
     path = save_refiner(tmp_path / "ref.pt", ref, pckpt, ppath, "h", {"val_ade_ddim": 0.1})
-    raw = torch.load(path, weights_only=False)
-    assert raw["kind"] == "refiner" and raw["predictor_sha256"] and raw["data_hash"] == "h"
+    raw = torch.load(path, weights_only=True)
+    assert (
+        raw["kind"] == "refiner"
+        and raw["extra"]["predictor_sha256"]
+        and raw["provenance"]["data_hash"] == "h"
+    )
+    assert raw["extra"]["predictor"]["kind"] == "predictor"
     past, mask = scene()
     ref.generator.manual_seed(ref.cfg.seed)
     a = ref.predict(past, mask, 10.0)
@@ -76,7 +81,7 @@ def test_round_trip_and_sampler(refiner, tmp_path):
     assert r3.name == "ours-ddpm" and r3.predict(past, mask, 10.0).shape == (2, 3, 12, 3)
     with pytest.raises(ValueError, match="sampler"):
         load_refiner(path, sampler="euler")
-    with pytest.raises(ValueError, match="refiner"):
+    with pytest.raises(ValueError, match="holds a predictor checkpoint, expected a refiner checkpoint"):
         load_refiner(ppath)
     with pytest.raises(FileNotFoundError):
         load_refiner(tmp_path / "missing.pt")

@@ -95,7 +95,7 @@ def test_checkpoint_round_trip(fitted, data, name, tmp_path):
     from swarmrt.residual import registry
 
     _, raw = load_residual(path, registry)
-    assert raw["model"] == name and raw["data_hash"] == "hash123"
+    assert raw["kind"] == "residual" and raw["model"] == name and raw["provenance"]["data_hash"] == "hash123"
     other = "dnn" if name != "dnn" else "gp"
     with pytest.raises(ValueError, match="agent.residual_ckpt"):
         make_residual(other, path)

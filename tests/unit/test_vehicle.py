@@ -42,7 +42,7 @@ class _Sub:
         out, self.q = [("k", s, 0.0) for s in self.q], []
         return out
 
-    def recv(self, timeout=None, poll_s=0.0):
+    def recv(self, timeout=None):
         return ("k", self.q.pop(0), 0.0) if self.q else None
 
     def close(self):
