@@ -120,6 +120,7 @@ class LinkEmulator(Generic[T]):
         self._heap: list[tuple[float, int, float, T]] = []
         self._n = 0
         self._last_release = float("-inf")
+        self._identity = spec.is_identity
 
     @property
     def pending(self) -> int:
@@ -144,9 +145,19 @@ class LinkEmulator(Generic[T]):
         return max(0.0, s.delay_ms + jit) * 1e-3
 
     def offer(self, item: T, t_sent: float, t_now: float) -> None:
-        """Drop ``item`` or schedule it for release at ``t_sent + delay + jitter`` (not before ``t_now``)."""
-        u_state, u_loss, u_jit = self._rng.random(3)
+        """Drop ``item`` or schedule it for release at ``t_sent + delay + jitter`` (not before ``t_now``).
+
+        An identity link (no delay, jitter or loss) draws no random numbers: its result is the same without
+        them, and the draw was most of the cost of an ideal link (each link has its own stream, so no other
+        link's draws change)."""
         self.stats.sent += 1
+        if self._identity:
+            t_rel = max(t_sent, t_now, self._last_release)
+            self._last_release = t_rel
+            heapq.heappush(self._heap, (t_rel, self._n, t_sent, item))
+            self._n += 1
+            return
+        u_state, u_loss, u_jit = self._rng.random(3)
         if self._dropped(float(u_state), float(u_loss)):
             self.stats.dropped_injected += 1
             return

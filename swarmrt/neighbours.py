@@ -114,8 +114,11 @@ def align_neighbour(
 
 def select_slots(aligned: list[AlignedNeighbour], p_i: np.ndarray, slots: int) -> list[AlignedNeighbour]:
     """The ``slots`` neighbours closest to own position ``p_i`` (3,) at k=0; formation partners first on ties."""
-    order = sorted(aligned, key=lambda a: (float(np.linalg.norm(a.pos[0] - p_i)), not a.formation))
-    return order[:slots]
+    if len(aligned) <= 1:
+        return aligned[:slots]
+    dist = np.linalg.norm(np.array([a.pos[0] for a in aligned]) - p_i, axis=1)
+    order = sorted(range(len(aligned)), key=lambda n: (float(dist[n]), not aligned[n].formation))
+    return [aligned[n] for n in order[:slots]]
 
 
 def align_neighbours(
@@ -180,11 +183,10 @@ def _sample_batch(pos: np.ndarray, plans: list[Trajectory4D], t0: np.ndarray, gr
         w = (s - i)[..., None]
         rows = np.arange(B)[:, None]
         out = pos[rows, i] * (1.0 - w) + pos[rows, i + 1] * w
-    t_end = np.array([float(p.t[-1]) for p in plans])
-    beyond = grid[None, :] > t_end[:, None]
-    if np.any(beyond):
+    past = grid[None, :] - np.array([float(p.t[-1]) for p in plans])[:, None]  # (B, K) time past the end
+    beyond = past > 0.0
+    if beyond.any():  # constant velocity past the end (every tick: a plan is a tick old when used)
         v_end = np.stack([p.end_velocity() for p in plans])  # (B, 3)
-        for b in np.flatnonzero(beyond.any(axis=1)):
-            m = beyond[b]
-            out[b, m] = pos[b, -1] + np.outer(grid[m] - t_end[b], v_end[b])
+        ext = pos[:, -1:, :] + past[..., None] * v_end[:, None, :]
+        out = np.where(beyond[..., None], ext, out)
     return out

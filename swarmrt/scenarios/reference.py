@@ -90,6 +90,8 @@ class FormationReference:
         """Position, velocity, acceleration (K, 3) of UAV ``i``'s reference: its swap group's columns only."""
         cols = self._group[i]
         cp, cv, ca = self.centre(_t(t))
+        if cols.size == 1:
+            return cp + self.offsets[i], cv, ca  # a fixed slot: the offset is constant
         o, do, ddo = self.slot_offsets(t, cols)
         c = int(np.searchsorted(cols, i))
         return cp + o[:, c], cv + do[:, c], ca + ddo[:, c]
