@@ -203,6 +203,8 @@ class AgentProcess:
             tick_ms_max=float(max(a.tick_ms)) if a.tick_ms else None,
             tick_cpu_ms_median=_q(a.tick_cpu_ms, 50),
             tick_cpu_ms_p99=_q(a.tick_cpu_ms, 99),
+            step_cpu_ms_median=_q(a.step_cpu_ms, 50),
+            step_cpu_ms_p99=_q(a.step_cpu_ms, 99),
             solve_ms_median=_q(st.solve_ms, 50),
             solve_ms_p99=_q(st.solve_ms, 99),
             deadline_misses=a.deadline_misses,

@@ -201,7 +201,7 @@ class AgentReport(Message):
     """Final report of agent ``uav`` (OS process ``pid``) at the end of a run.
 
     Timings [ms] are None when nothing was measured (``tick_ms_*`` wall time, ``tick_cpu_ms_*`` CPU time of
-    the agent's thread per tick); counters are totals over the run; ``peak_rss_mb`` is
+    the agent's thread per tick, ``step_cpu_ms_*`` the same for the ``NmpcController.step`` call within it); counters are totals over the run; ``peak_rss_mb`` is
     the process's peak resident memory [MiB]; ``links`` has one entry per incoming neighbour link.
     """
 
@@ -229,6 +229,8 @@ class AgentReport(Message):
     residual_ms_p99: OptMs = None
     residual_failures: Count = 0
     residual_rejected: Count = 0
+    step_cpu_ms_median: OptMs = None
+    step_cpu_ms_p99: OptMs = None
 
 
 ALL_MESSAGES: tuple[type[Message], ...] = (

@@ -20,7 +20,9 @@ Baseline in the same run: per size, the same config (scenario, M, N, K, seed) al
 (:func:`swarmrt.run.inprocess.run_inprocess`, one process, no bus) and ``controller_step_cpu_ms`` is the
 thread CPU time of the bare ``NmpcController.step`` calls there (every agent, every tick after the first
 second); ``tick_over_controller`` = the process agents' tick CPU median over its median, i.e. what the agent
-adds around the solver call (neighbour plans, reference, residual, messages).
+adds around the solver call (neighbour plans, reference, residual, messages). ``agent_step_cpu_ms`` is the
+same ``step`` call's CPU time inside the agent processes: the gap between it and the in-process figure is
+what sharing 2 cores with 2M + 2 other threads costs the same code (cold caches after every switch).
 
 Caveat: with more processes than cores (M = 30 means 32 processes on a 2-core machine) every process
 waits for a core, so the wall-clock tick times grow with M through CPU contention alone (a tick that is
@@ -156,6 +158,9 @@ def build_row(metrics: dict, uavs: int, neighbours: int, observed: dict | None =
         a["tick_cpu_ms"]["median"] for a in agents if (a.get("tick_cpu_ms") or {}).get("median") is not None
     ]
     cp99 = [a["tick_cpu_ms"]["p99"] for a in agents if (a.get("tick_cpu_ms") or {}).get("p99") is not None]
+    smed_cpu = [
+        a["step_cpu_ms"]["median"] for a in agents if (a.get("step_cpu_ms") or {}).get("median") is not None
+    ]
     return {
         "uavs": uavs,
         "neighbours": k_expected,
@@ -172,6 +177,7 @@ def build_row(metrics: dict, uavs: int, neighbours: int, observed: dict | None =
             "median": float(np.median(cmed)) if cmed else None,
             "p99": float(np.max(cp99)) if cp99 else None,
         },
+        "agent_step_cpu_ms": {"median": float(np.median(smed_cpu)) if smed_cpu else None},
         "sim_over_wall": sim_s / wall_s if sim_s and wall_s else None,
         "sim_time_s": sim_s,
         "wall_time_s": wall_s,

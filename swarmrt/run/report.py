@@ -52,6 +52,7 @@ def assemble(
             "tracking_rmse_m": form["per_uav_tracking"][uav] if uav < len(form["per_uav_tracking"]) else None,
             "tick_ms": {"median": r.tick_ms_median, "p99": r.tick_ms_p99, "max": r.tick_ms_max},
             "tick_cpu_ms": {"median": r.tick_cpu_ms_median, "p99": r.tick_cpu_ms_p99},
+            "step_cpu_ms": {"median": r.step_cpu_ms_median, "p99": r.step_cpu_ms_p99},
             "solve_ms": {"median": r.solve_ms_median, "p99": r.solve_ms_p99},
             "deadline_misses": r.deadline_misses,
             "solver_failures": r.solver_failures,

@@ -129,3 +129,14 @@ def test_compare_ratio_and_line():
     assert "M=30 / M=10" in swarm.compare_line(c)
     assert swarm.compare(rows[:1]) is None and "not both" in swarm.compare_line(None)
     assert swarm.compare([rows[0], swarm.failed_row(30, 6, "boom")]) is None
+
+
+def test_controller_baseline_measures_the_bare_step_in_process():
+    from swarmrt.bench.swarm import controller_baseline
+    from swarmrt.config import load_config
+
+    cfg = load_config(None, ["duration_s=1.5", "scenario.name=grid-hover", "scenario.params.n_uav=3"])
+    out = controller_baseline(cfg, skip_s=0.5)
+    step, tick = out["controller_step_cpu_ms"], out["inprocess_tick_cpu_ms"]
+    assert step["n"] == tick["n"] == 3 * 20  # every agent, every tick after 0.5 s
+    assert 0.0 < step["median"] < tick["median"]  # the step is part of the tick
