@@ -112,6 +112,22 @@ def _grid_circle(n_uav: int = 30, d_ref: float = 1.2, speed: float = 8.0, radius
     return _grid("grid-circle", Circle(radius, speed, altitude), n_uav, d_ref, duration)
 
 
+def _polygon_circle_swap(n_uav: int = 3, d_ref: float = 1.5, radius: float = 8.0, speed: float = 3.0,
+                         altitude: float = 2.0, i: int = 0, j: int = 1, t_start: float = 4.0,
+                         t_start2: float = 11.0, swap_duration: float = 3.0,
+                         duration: float = 20.0) -> Scenario:  # fmt: skip
+    """Regular ``n_uav``-gon of side ``d_ref`` (:func:`polygon_offsets`, for any M) whose centre flies a
+    :class:`Circle`; UAVs ``i`` and ``j`` swap slots over ``[t_start, t_start + swap_duration]`` and back over
+    ``[t_start2, t_start2 + swap_duration]`` (``t_start2 < 0``: one swap only). The ``bench nmpc`` scenario."""
+    swaps = [Swap(int(i), int(j), t_start, swap_duration)]
+    if 0 <= t_start2 < t_start + swap_duration:
+        raise ValueError(f"t_start2 = {t_start2} s: the second swap overlaps the first")
+    if t_start2 >= 0:
+        swaps.append(Swap(int(i), int(j), t_start2, swap_duration))
+    ref = FormationReference(Circle(radius, speed, altitude), polygon_offsets(int(n_uav), d_ref), swap=swaps)
+    return Scenario("polygon-circle-swap", ref, duration, d_ref)
+
+
 def _triangle_wander(d_ref: float = 3.0, dz: float = 0.0, seed: int = 0, duration: float = 60.0,
                      speed_mean: float = 3.0, speed_std: float = 0.6, accel: float = 0.8,
                      accel_frac: float = 0.25, decel_frac: float = 0.3, dv_min: float = 0.5,
@@ -139,6 +155,7 @@ SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "grid-hover": _grid_hover,
     "grid-circle": _grid_circle,
     "triangle-wander": _triangle_wander,
+    "polygon-circle-swap": _polygon_circle_swap,
 }
 
 

@@ -4,13 +4,12 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from sim.world import World
-from swarmrt.dynamics import PointMassParams, step_np
+from swarmrt.config import load_config
+from swarmrt.dynamics import step_np
 from swarmrt.neighbours import NeighbourInput
 from swarmrt.nmpc import NmpcConfig, NmpcController
-from swarmrt.nmpc.loop import run_loop
 from swarmrt.nmpc.solvers import SolveOutput
-from swarmrt.scenarios import FormationReference, Hover, polygon_offsets
+from swarmrt.run.inprocess import run_inprocess
 from swarmrt.trajectory import Trajectory4D
 
 
@@ -45,15 +44,15 @@ def test_gn_rti_iterated_matches_converged_ipopt_on_the_same_problem():
 
 
 def test_fast_solver_tracks_as_well_as_converged_in_closed_loop():
-    ref = FormationReference(Hover((0.0, 0.0, 2.0)), polygon_offsets(3, 1.5))
+    # the agent path (measured states, broadcast plans), 3 UAVs hovering, start positions jittered by 0.2 m
+    base = ["scenario.name=triangle-hover", "scenario.params.d_ref=1.5", "sim.x0_jitter=0.2", "seed=3"]
     out = {}
     for solver in ("rti", "ipopt"):
-        plant = World(
-            PointMassParams(), "moderate", 3, 0.05, 10, 3, ref.x0() + np.array([0.3, -0.2, 0.1, 0, 0, 0])
-        )
-        res = run_loop(NmpcConfig(solver=solver, horizon=10), ref.ref, plant, 80, ref.d_ref())
-        assert res.failures == 0
-        out[solver] = np.sqrt(np.mean(np.sum((res.pos - res.ref) ** 2, axis=-1)))
+        cfg = load_config(None, [*base, f"nmpc.solver={solver}", "nmpc.horizon=10", "duration_s=4"])
+        rec = run_inprocess(cfg)
+        assert sum(a.ctrl.stats.failures for a in rec.agents) == 0 and np.all(rec.status == "ok")
+        out[solver] = np.sqrt(np.mean(np.sum((rec.pos - rec.ref) ** 2, axis=-1)))
+    assert out["ipopt"] > 0.05  # the jitter makes the start an actual transient
     assert abs(out["rti"] - out["ipopt"]) <= 0.05 * out["ipopt"]
 
 
@@ -76,16 +75,19 @@ def test_zero_steady_state_error_when_delta_hat_equals_true_residual(dt):
 
 
 def test_swap_keeps_minimum_separation():
-    ref = FormationReference(Hover((0.0, 0.0, 2.0)), polygon_offsets(3, 1.5), swap=(0, 1, 0.5, 2.0))
-    cfg = NmpcConfig(horizon=16, d_min=0.5)
-    plant = World(PointMassParams(), "moderate", 3, 0.05, 10, 0, ref.x0())
-    res = run_loop(cfg, ref.ref, plant, 80, ref.d_ref())
-    d01 = np.linalg.norm(res.pos[:, 0] - res.pos[:, 1], axis=-1)
-    assert d01.min() >= cfg.d_min - 0.01
+    # the agent path: each UAV knows the other only through its broadcast plans
+    cfg = load_config(None, [
+        "scenario.name=triangle-swap", "scenario.params.d_ref=1.5", "scenario.params.t_start=0.5",
+        "scenario.params.swap_duration=2.0", "nmpc.horizon=16", "nmpc.d_min=0.5", "duration_s=4", "seed=0",
+    ])  # fmt: skip
+    rec = run_inprocess(cfg)
+    offsets = rec.agents[0].scenario.reference.offsets
+    d01 = np.linalg.norm(rec.pos[:, 0] - rec.pos[:, 1], axis=-1)
+    assert d01.min() >= cfg.nmpc.d_min - 0.01
     # and the swap did happen: they ended up in each other's slot
-    np.testing.assert_allclose(res.pos[-1, 0, :2], ref.offsets[1, :2], atol=0.25)
+    np.testing.assert_allclose(rec.pos[-1, 0, :2], offsets[1, :2], atol=0.25)
     # without the separation constraint the reference itself would collide
-    assert np.linalg.norm(res.ref[:, 0] - res.ref[:, 1], axis=-1).min() < 0.05
+    assert np.linalg.norm(rec.ref[:, 0] - rec.ref[:, 1], axis=-1).min() < 0.05
 
 
 @pytest.mark.parametrize(

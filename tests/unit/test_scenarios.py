@@ -119,3 +119,36 @@ def test_registry() -> None:
         make_scenario("nope")
     with pytest.raises(TypeError, match="bogus"):
         make_scenario("triangle-hover", bogus=1.0)
+
+
+@pytest.mark.parametrize("m", [3, 7])
+def test_polygon_circle_swap(m: int) -> None:
+    """The ``bench nmpc`` scenario: an M-gon of side 1.5 on a circle, UAVs 0 and 1 swapping at 4-7 s, 11-14 s."""
+    sc = make_scenario("polygon-circle-swap", n_uav=m)
+    ref = sc.reference
+    assert sc.n_uav == m and sc.d_ref == 1.5
+    np.testing.assert_allclose(ref.offsets, polygon_offsets(m, 1.5))  # an M-gon also for M > 6
+    t = np.array([0.0, 4.0, 5.5, 7.0, 9.0, 11.0, 14.0, 17.0])
+    cp, cv, _ = Circle(8.0, 3.0, 2.0)(t)
+    p, v, _ = ref.ref_all(t)
+    others = slice(2, m)
+    np.testing.assert_allclose(p[:, others], cp[:, None] + ref.offsets[others], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(cv, axis=1), 3.0)
+    slots = {0.0: (0, 1), 4.0: (0, 1), 7.0: (1, 0), 9.0: (1, 0), 11.0: (1, 0), 14.0: (0, 1), 17.0: (0, 1)}
+    for k, tk in enumerate(t):
+        if tk in slots:
+            a, b = slots[tk]
+            np.testing.assert_allclose(p[k, 0], cp[k] + ref.offsets[a], atol=1e-12)
+            np.testing.assert_allclose(p[k, 1], cp[k] + ref.offsets[b], atol=1e-12)
+    np.testing.assert_allclose(p[2, 0], p[2, 1], atol=1e-12)  # halfway through: the references meet
+    assert make_scenario("polygon-circle-swap", t_start2=-1.0).reference.swaps[0].t_start == 4.0
+    assert len(make_scenario("polygon-circle-swap", t_start2=-1.0).reference.swaps) == 1
+    with pytest.raises(ValueError, match="overlaps"):
+        make_scenario("polygon-circle-swap", t_start2=6.0)
+
+
+def test_polygon_circle_swap_from_run_config() -> None:
+    from swarmrt.config import load_config
+
+    cfg = load_config(None, ["scenario.name=polygon-circle-swap", "scenario.params.n_uav=7"])
+    assert cfg.n_uav == 7 and cfg.agent.max_neighbours is None  # every agent keeps all 6 others
