@@ -48,7 +48,9 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None) -> Ru
         states = sim.states()
         t[k] = sim.t
         outs = [a.tick(vehicle_state(states[i])) for i, a in enumerate(agents)]
-        cmds = {i: command_for(o.setpoint, i, a.src) for (i, o), a in zip(enumerate(outs), agents, strict=True)}
+        cmds = {
+            i: command_for(o.setpoint, i, a.src) for (i, o), a in zip(enumerate(outs), agents, strict=True)
+        }
         for i, o in enumerate(outs):
             pos[k, i], vel[k, i] = states[i].pos, states[i].vel
             ref[k, i] = agents[i].reference(sim.t)[0, :3]
