@@ -52,3 +52,15 @@ def test_bad_config_is_named_and_agents_fly_with_it():
     assert np.all(rec.status == "ok")
     used = [a.predictor for a in rec.agents]
     assert all(u.name == "learned" for u in used)
+
+
+def test_forecast_is_the_model_frames_as_a_trajectory_from_the_last_observation():
+    from swarmrt.predictor import FORECAST_FRAMES, NeighbourPredictor
+
+    pred = make_predictor("learned", CKPT)
+    assert isinstance(pred, NeighbourPredictor)
+    t, p = _line()
+    f = pred.forecast(t, p)
+    assert f.pos.shape == (FORECAST_FRAMES + 1, 3) and f.t[0] == t[-1]
+    np.testing.assert_allclose(f.pos[0], p[-1], atol=1e-12)
+    np.testing.assert_allclose(f.pos[1:], pred.predict(t, p, t[-1] + np.arange(1, 13) / 10.0), atol=1e-12)
