@@ -70,6 +70,9 @@ class NmpcController:
         self.stats = ControllerStats()
         self._phi, self._gamma = lifted_zoh(cfg.dt, cfg.horizon)
         self.grid = cfg.dt * np.arange(cfg.horizon + 1)  # (N+1,) [s] horizon offsets: stage k at t + grid[k]
+        # the bounds are the same every tick except x_0 (pinned to the measured state): built once
+        self._bounds = variable_bounds(self.layout, np.zeros(NX), self.u_min, self.u_max)
+        self._x0_idx = self.layout.x_index(0)
         self._prev: NmpcResult | None = None
         self._w: np.ndarray | None = None
         self._lam: np.ndarray | None = None
@@ -116,7 +119,8 @@ class NmpcController:
         for a in aligned:
             a.d_sep += extra
         P = self._params(x_ref, d, aligned)
-        lbw, ubw = variable_bounds(self.layout, x0, self.u_min, self.u_max)
+        lbw, ubw = self._bounds[0].copy(), self._bounds[1].copy()
+        lbw[self._x0_idx] = ubw[self._x0_idx] = x0
         w0 = self._warm_start(t, x0, d)
         tic = time.perf_counter()
         try:
