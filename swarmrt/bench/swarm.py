@@ -20,7 +20,9 @@ Baseline in the same run: per size, the same config (scenario, M, N, K, seed) al
 (:func:`swarmrt.run.inprocess.run_inprocess`, one process, no bus) and ``controller_step_cpu_ms`` is the
 thread CPU time of the bare ``NmpcController.step`` calls there (every agent, every tick after the first
 second); ``tick_over_controller`` = the process agents' tick CPU median over its median, i.e. what the agent
-adds around the solver call (neighbour plans, reference, residual, messages). ``agent_step_cpu_ms`` is the
+adds around the solver call (neighbour plans, reference, residual, messages). ``*_cold``: the same in-process
+baseline, 60 ticks with a 5 ms sleep before each agent's tick: the back-to-back runner keeps its caches warm,
+an agent process waking for each tick does not. ``agent_step_cpu_ms`` is the
 same ``step`` call's CPU time inside the agent processes: the gap between it and the in-process figure is
 what sharing 2 cores with 2M + 2 other threads costs the same code (cold caches after every switch).
 
@@ -48,6 +50,7 @@ LOCKSTEP_TIMEOUT_S = 5.0
 STARTUP_TIMEOUT_S = 120.0
 FINAL_TIMEOUT_S = 30.0
 COMPARE = (10, 30)  # the sizes whose per-agent tick cost is compared
+COLD_IDLE_S = 0.005  # the cold baseline sleeps this long before each tick (an agent waits ~50 ms in lockstep)
 
 
 def _sizes(text: str) -> list[int]:
@@ -195,17 +198,26 @@ def build_row(metrics: dict, uavs: int, neighbours: int, observed: dict | None =
     }
 
 
-def controller_baseline(cfg, skip_s: float = 1.0) -> dict:
-    """Bare ``NmpcController.step`` CPU [ms] (summarize) of an in-process run of ``cfg``; also the in-process
-    tick CPU, for reference."""
+def controller_baseline(cfg, skip_s: float = 1.0, cold_steps: int = 60) -> dict:
+    """Bare ``NmpcController.step`` CPU [ms] (summarize) of an in-process run of ``cfg``, and the in-process tick
+    CPU; then ``cold_steps`` ticks of the same run with a ``COLD_IDLE_S`` sleep before every agent's tick
+    (``*_cold``): the same code woken cold, as the processes run it (0 skips them)."""
     from swarmrt.metrics import summarize
     from swarmrt.run.inprocess import run_inprocess
 
-    rec = run_inprocess(cfg)
     skip = int(round(skip_s / cfg.nmpc.dt))
-    step = np.concatenate([a.step_cpu_ms[skip:] for a in rec.agents])
-    tick = np.concatenate([a.tick_cpu_ms[skip:] for a in rec.agents])
-    return {"controller_step_cpu_ms": summarize(step), "inprocess_tick_cpu_ms": summarize(tick)}
+    out = {}
+    for suffix, steps, idle in (("", None, 0.0), ("_cold", cold_steps, COLD_IDLE_S)):
+        if steps == 0:
+            continue
+        rec = run_inprocess(cfg, steps=None if steps is None else skip + steps, idle_s=idle)
+        out[f"controller_step_cpu_ms{suffix}"] = summarize(
+            np.concatenate([a.step_cpu_ms[skip:] for a in rec.agents])
+        )
+        out[f"inprocess_tick_cpu_ms{suffix}"] = summarize(
+            np.concatenate([a.tick_cpu_ms[skip:] for a in rec.agents])
+        )
+    return out
 
 
 def failed_row(uavs: int, neighbours: int, error: str) -> dict:
@@ -295,6 +307,8 @@ def run_size(m: int, args: argparse.Namespace, out: Path) -> dict:
     row.update(controller_baseline(cfg))
     cpu, bare = row["agent_tick_cpu_ms"]["median"], row["controller_step_cpu_ms"]["median"]
     row["tick_over_controller"] = cpu / bare if cpu is not None and bare else None
+    cold = (row.get("controller_step_cpu_ms_cold") or {}).get("median")
+    row["tick_over_controller_cold"] = cpu / cold if cpu is not None and cold else None
     return row
 
 

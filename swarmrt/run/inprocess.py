@@ -35,7 +35,9 @@ class RunRecord:
     wall_s: float = 0.0
 
 
-def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None) -> RunRecord:
+def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_s: float = 0.0) -> RunRecord:
+    """Lockstep run of ``cfg`` for ``steps`` ticks (default the config's). ``idle_s`` [s] > 0 sleeps before each
+    agent's tick (benchmarks only: an agent process waits between ticks and wakes cold, the runner does not)."""
     sim = Simulator(cfg)
     agents = [DroneAgent(i, cfg, sim.scenario) for i in range(sim.n_uav)]
     K, M = steps or cfg.steps, sim.n_uav
@@ -47,7 +49,11 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None) -> Ru
     for k in range(K):
         states = sim.states()
         t[k] = sim.t
-        outs = [a.tick(vehicle_state(states[i])) for i, a in enumerate(agents)]
+        outs = []
+        for i, a in enumerate(agents):
+            if idle_s > 0:
+                time.sleep(idle_s)
+            outs.append(a.tick(vehicle_state(states[i])))
         cmds = {
             i: command_for(o.setpoint, i, a.src) for (i, o), a in zip(enumerate(outs), agents, strict=True)
         }

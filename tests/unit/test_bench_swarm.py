@@ -136,7 +136,8 @@ def test_controller_baseline_measures_the_bare_step_in_process():
     from swarmrt.config import load_config
 
     cfg = load_config(None, ["duration_s=1.5", "scenario.name=grid-hover", "scenario.params.n_uav=3"])
-    out = controller_baseline(cfg, skip_s=0.5)
+    out = controller_baseline(cfg, skip_s=0.5, cold_steps=4)
     step, tick = out["controller_step_cpu_ms"], out["inprocess_tick_cpu_ms"]
     assert step["n"] == tick["n"] == 3 * 20  # every agent, every tick after 0.5 s
     assert 0.0 < step["median"] < tick["median"]  # the step is part of the tick
+    assert out["controller_step_cpu_ms_cold"]["n"] == 3 * 4
