@@ -190,22 +190,8 @@ def test_swarmrt_run_log_level_reaches_the_launcher(tmp_path, monkeypatch, argv,
     assert got["level"] == level and logs.current_level() == level
 
 
-def test_sim_logs_hold_and_failsafe_transitions_not_ticks(caplog):
-    from bus_schemas import Command, Header
-    from sim.core import Simulator
-    from swarmrt.config import load_config
-
-    cfg = load_config(None, ["sim.failsafe_after_s=0.1", "sim.disturbances.noise.enabled=false"])
-    sim = Simulator(cfg)
-    push = Command(
-        header=Header(src="t", seq=0, stamp=0.0),
-        uav=0,
-        k=0,
-        t=0.0,
-        force=(3.0, 0.0, 9.81),
-        status="ok",
-        solve_ms=0,
-    )
+def test_sim_logs_hold_and_failsafe_transitions_not_ticks(caplog, failsafe_sim):
+    sim, push = failsafe_sim
     every = {i: push for i in range(sim.n_uav)}
     others = {i: push for i in range(1, sim.n_uav)}
     with caplog.at_level(logging.DEBUG, logger="sim"):
