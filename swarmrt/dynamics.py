@@ -96,9 +96,11 @@ def f_cont_np(params: PointMassParams, x: np.ndarray, u: np.ndarray, delta: np.n
 
 
 def zoh_step(x: np.ndarray, a: np.ndarray, dt: float) -> np.ndarray:
-    """Exact ZOH step of the double integrator under constant acceleration: x (..., 6), a (..., 3) -> x+."""
-    p, v = x[..., 0:3], x[..., 3:6]
-    return np.concatenate([p + v * dt + 0.5 * dt * dt * a, v + a * dt], axis=-1)
+    """Exact ZOH step of the double integrator under constant acceleration: x (..., 6), a (..., 3) -> x+,
+    ``x+ = Ad x + Bd a`` with the matrices of :func:`zoh_matrices` (the one definition: CasADi, the lifted
+    rollout and this numpy step all use them)."""
+    ad, bd = zoh_matrices(dt)
+    return x @ ad.T + a @ bd.T
 
 
 def step_np(
