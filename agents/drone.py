@@ -3,13 +3,15 @@ in-process runner (:mod:`swarmrt.run.inprocess`) both call ``tick(state)`` once 
 vehicle's :class:`~agents.vehicle.VehicleState` and send the returned :class:`~agents.vehicle.Setpoint` to the
 vehicle (:mod:`agents.vehicle`: the simulator, or an autopilot).
 
-One tick: own state -> neighbours' newest plans (time-aligned by the controller; the predictor's forecast
-for a stale one) -> residual forecast -> NMPC step -> Setpoint + own time-stamped plan. Neighbours are the
+One tick: own state -> neighbours' newest plans (time-aligned by the controller, late ones for the part they
+cover; the predictor's forecast or the last known position for a silent one) -> residual forecast -> NMPC step -> Setpoint + own time-stamped plan. Neighbours are the
 ``agent.max_neighbours`` nearest UAVs in the formation layout, fixed at start, so the cost of a tick
 depends on the neighbour count, not on the swarm size.
 
 Modes: ``fly`` tracks the scenario reference; ``hold`` and ``estop`` (latched) hover at the position where
-they were entered; ``land`` descends at 0.5 m/s from there to z = 0.
+they were entered; ``land`` descends at 0.5 m/s from there to z = 0. A neighbour never heard from (no plan of
+it released yet) is avoided at its formation slot; one still unheard ``HEAR_WITHIN_S`` after the first tick
+switches a flying agent to ``hold`` until every neighbour was heard from once (then back to ``fly``).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import logging
 import sys
 import time
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,7 +27,7 @@ import numpy as np
 from agents.inbox import PlanInbox
 from agents.residual_feed import ResidualFeed
 from agents.vehicle import Setpoint, VehicleState
-from bus_schemas import Header, PlanBroadcast
+from bus_schemas import Header, PlanBroadcast, new_epoch
 from swarmrt.config import RunConfig
 from swarmrt.dynamics import PointMassParams
 from swarmrt.linkemu import LinkTable
@@ -35,6 +38,13 @@ from swarmrt.residual import ZeroResidual, make_residual
 from swarmrt.scenarios import Scenario
 
 LAND_SPEED = 0.5  # [m/s]
+HEAR_WITHIN_S = 2.0  # a neighbour not heard from this long after the first tick holds the agent [s]
+_SOURCES = {  # AlignedNeighbour.source, in the logs
+    "late": "their late plans",
+    "forecast": "the predictor's forecast",
+    "last": "their last position",
+    "assumed": "their formation slots (never heard from)",
+}
 log = logging.getLogger(__name__)
 
 
@@ -93,6 +103,7 @@ class DroneAgent:
         )
         self.deadline_ms = cfg.agent.deadline_ms or 1e3 * cfg.nmpc.dt
         self.src = f"uav{uav}"
+        self.epoch = new_epoch()  # this agent's session id in its plans' headers: a restart is a new sender
         self.mode = "fly"
         self._hold: tuple[float, np.ndarray] | None = None
         self.tick_ms: list[float] = []  # wall time of each tick [ms]
@@ -102,6 +113,8 @@ class DroneAgent:
         self.last_delta: np.ndarray | None = None  # (T, 3) residual forecast of the last tick, None = zero
         self.deadline_misses = 0
         self._status, self._stale = "ok", []  # last logged controller status and stale neighbours
+        self._t_first = 0.0  # time of the first tick [s]
+        self._held_unheard = False  # holding because a neighbour was never heard from
 
     def _load_residual(self, cfg: RunConfig):
         """This UAV's residual model; with ``agent.residual_fallback`` a missing torch/checkpoint flies nominal."""
@@ -157,14 +170,20 @@ class DroneAgent:
         return ref
 
     # ------------------------------------------------------------------ tick
-    def tick(self, state: VehicleState) -> TickOutput:
+    def tick(self, state: VehicleState, gone: Collection[int] = ()) -> TickOutput:
         """One control period from ``state``: the setpoint to send and the plan to broadcast (None when the
-        controller has no finite plan)."""
+        controller has no finite plan). ``gone``: neighbours whose agent is known dead (liveliness lost): their
+        vehicles hold position, so they are avoided where they stopped (see :meth:`PlanInbox.neighbour_inputs`)."""
         tic, cpu0 = time.perf_counter(), time.thread_time()
         t = state.t
         x0 = state.x
+        if not self.tick_ms:
+            self._t_first = t
         self.inbox.release(t)
-        nbrs = self.inbox.neighbour_inputs(t, self.d_ref, self.predictor, self.cfg.nmpc.stale_after)
+        self._hold_until_heard(t, state.pos)
+        nbrs = self.inbox.neighbour_inputs(
+            t, self.d_ref, self.predictor, self.cfg.nmpc.stale_after, self._slot, t + self.ctrl.grid, gone
+        )
         delta, spread = self.feed.forecast(state.k, t, state.pos, state.vel, self.ctrl.previous)
         x_ref = self.reference(t)
         cpu1 = time.thread_time()
@@ -180,7 +199,7 @@ class DroneAgent:
             # built without validation: the content is ours and finite (checked here), and every receiver
             # validates at decode; validating here cost ~0.1 ms a tick (17 x 2 Vec3s)
             plan = PlanBroadcast.model_construct(
-                header=Header.model_construct(src=self.src, seq=state.k, stamp=t),
+                header=Header.model_construct(src=self.src, seq=state.k, stamp=t, epoch=self.epoch),
                 uav=self.uav,
                 t0=t,
                 dt=self.cfg.nmpc.dt,
@@ -209,6 +228,33 @@ class DroneAgent:
         self._log_changes(res)
         return self.last
 
+    def _hold_until_heard(self, t: float, pos: np.ndarray) -> None:
+        """A flying agent that has not heard from every neighbour ``HEAR_WITHIN_S`` after its first tick holds
+        where it is until it has, then flies on (docs/BENCHMARKS.md, "Neighbours never heard from": under 100 %
+        plan loss, avoiding their slots alone let two UAVs pass 0.07 m apart, holding kept 1.19 m; holding from
+        the first tick turned every link delay into a hold at the start, and after 1 s rather than 2 s it held
+        more agents at 95 % loss, whose catch-up later cost separation)."""
+        if self.mode == "fly" and self.inbox.never_heard and t - self._t_first >= HEAR_WITHIN_S - 1e-9:
+            log.warning("uav%d: neighbour(s) %s not heard from within %.1f s: holding until they are", self.uav,
+                        self.inbox.never_heard, HEAR_WITHIN_S)  # fmt: skip
+            self.set_mode("hold", t, pos, why=f"neighbour(s) {self.inbox.never_heard} never heard from")
+            self._held_unheard = True
+        elif self._held_unheard and not self.inbox.never_heard:
+            self._held_unheard = False
+            if self.mode == "hold":  # an operator's land or e-stop meanwhile stays
+                self.set_mode("fly", t, pos, why="every neighbour heard from")
+
+    def _slot(self, j: int, times: np.ndarray) -> np.ndarray:
+        """(K, 6) where neighbour j is assumed to be at ``times`` (K,) while never heard from, flown with the
+        stale margin and no formation term: its formation slot while this agent flies (j flies the mission
+        too), its slot when this agent stopped flying, held still, while it holds or lands (j, not hearing
+        us either, holds too; hearing us, it avoids us itself)."""
+        if self._hold is None:
+            return self.scenario.reference.ref(j, times)
+        x = np.zeros((times.size, 6))
+        x[:, :3] = self.scenario.reference.ref(j, np.array([self._hold[0]]))[0, :3]
+        return x
+
     def _log_changes(self, res: NmpcResult) -> None:
         """Log when the controller falls back or recovers, and when neighbours go stale or fresh: on changes
         only, never per tick (a field team reads these in the journal)."""
@@ -218,15 +264,16 @@ class DroneAgent:
             else:
                 log.warning("uav%d: controller %s: %s", self.uav, res.status, res.detail or "no detail")
             self._status = res.status
-        stale = sorted(n.uav for n in res.neighbours if n.stale)
+        # never-heard neighbours are logged when they hold the agent (_hold_until_heard)
+        stale = sorted(n.uav for n in res.neighbours if n.stale and n.source != "assumed")
         if stale != self._stale:
             if stale:
                 log.warning(
-                    "uav%d: stale plans from neighbour(s) %s: avoiding them on the %s predictor's forecast, "
+                    "uav%d: no fresh plan from neighbour(s) %s: avoiding them on %s with the stale margin, "
                     "formation terms off",
                     self.uav,
                     stale,
-                    self.predictor.name,
+                    ", ".join(sorted({_SOURCES.get(n.source, n.source) for n in res.neighbours if n.stale})),
                 )
             else:
                 log.info("uav%d: every neighbour's plan fresh again", self.uav)

@@ -38,6 +38,7 @@ from bus_schemas import (
 from swarmrt import logs
 from swarmrt.bus import Bus
 from swarmrt.config import RunConfig
+from swarmrt.runcontrol import ControlSource, trusted_control
 
 log = logging.getLogger(__name__)
 LIVELINESS_EVERY_S = 0.01  # a lockstep wait re-reads the neighbours' liveliness this often
@@ -53,6 +54,8 @@ class AgentProcess:
         self.agent = DroneAgent(uav, cfg)
         self.swarm = cfg.swarm
         self.vehicle = vehicle if vehicle is not None else SimBusVehicle(bus, cfg.swarm, uav)
+        self._seen_up: set[int] = set()  # neighbours whose liveliness token was seen
+        self._gone_logged: frozenset[int] = frozenset()
         a = self.agent
         log.info(
             "start-up: neighbours %s, N=%d, solver %s, predictor %s, residual %s, vehicle %s",
@@ -68,6 +71,7 @@ class AgentProcess:
             for j in a.neighbours
         ]
         ctrl_sub = bus.subscribe(keys.control(sw), RunControl, capacity=8)
+        self.ctrl = ControlSource.from_env()  # whose RunControl is obeyed (the sim's)
         mode_sub = bus.subscribe(keys.mode(sw), ModeRequest, capacity=16)
         estop_sub = bus.subscribe(keys.estop(sw), EStop, capacity=4)
         plan_pub = bus.publisher(keys.plan(sw, me), block=True)
@@ -90,7 +94,7 @@ class AgentProcess:
         done, last = False, None
         while not done and not (stop is not None and stop.requested):
             for _, c, _ in ctrl_sub.drain():
-                done |= c.event == "done"
+                done |= trusted_control(c, self.ctrl) and c.event == "done"
             for _ in estop_sub.drain():
                 a.set_mode("estop", *self._where(last), why="EStop")
             for _, m, _ in mode_sub.drain():
@@ -103,7 +107,7 @@ class AgentProcess:
             self._drain_plans(plan_subs)
             if lockstep and state.k > 0:
                 self._wait_plans(plan_subs, state.k - 1, live)
-            out = a.tick(state)
+            out = a.tick(state, self._gone(live))
             if out.plan is not None:
                 plan_pub.put(out.plan)
             veh.send(out.setpoint)
@@ -134,6 +138,22 @@ class AgentProcess:
             for _, p, _ in sub.drain():
                 self.agent.inbox.put(p)
 
+    def _gone(self, live) -> frozenset[int]:
+        """Neighbours whose agent was alive and whose liveliness token has vanished (their vehicles hold)."""
+        alive = live.alive()
+        up = {j for j in self.agent.neighbours if keys.alive(self.swarm, "agent", f"uav{j}") in alive}
+        self._seen_up |= up
+        gone = frozenset(self._seen_up - up)
+        if gone != self._gone_logged:
+            if gone - self._gone_logged:
+                log.warning(
+                    "neighbour(s) %s gone (liveliness): avoided where their vehicles hold", sorted(gone)
+                )
+            if self._gone_logged - gone:
+                log.info("neighbour(s) %s back", sorted(self._gone_logged - gone))
+            self._gone_logged = gone
+        return gone
+
     def _wait_plans(self, plan_subs, seq: int, live) -> None:
         deadline = time.monotonic() + self.cfg.agent.plan_wait_s
         inbox = self.agent.inbox
@@ -159,7 +179,7 @@ class AgentProcess:
     def _status(self, state: VehicleState, subs) -> AgentStatus:
         a = self.agent
         return AgentStatus(
-            header=Header(src=a.src, seq=state.k, stamp=state.t),
+            header=Header(src=a.src, seq=state.k, stamp=state.t, epoch=a.epoch),
             uav=self.uav,
             k=state.k,
             t=state.t,
@@ -194,7 +214,7 @@ class AgentProcess:
             )
         st = a.ctrl.stats
         return AgentReport(
-            header=Header(src=a.src, seq=0, stamp=0.0),
+            header=Header(src=a.src, seq=0, stamp=0.0, epoch=a.epoch),
             uav=self.uav,
             pid=os.getpid(),
             ticks=len(a.tick_ms),
@@ -221,6 +241,11 @@ class AgentProcess:
             residual_ms_p99=_q(a.feed.ms, 99),
             residual_failures=a.feed.failures,
             residual_rejected=a.feed.rejected,
+            never_heard=a.inbox.never_heard,
+            unheard_neighbour_ticks=a.inbox.unheard_ticks,
+            plans_other_epoch=a.inbox.epoch_ignored,
+            plans_implausible=a.inbox.implausible,
+            neighbour_restarts=sum(a.inbox.restarts.values()),
         )
 
 

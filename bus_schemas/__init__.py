@@ -5,6 +5,7 @@ Depends only on pydantic, msgpack and numpy. Use ``from bus_schemas import Drone
 
 from bus_schemas import keys
 from bus_schemas.base import (
+    EPOCH_MAX,
     MAX_ARRAY_SAMPLES,
     MAX_PAYLOAD_BYTES,
     SCHEMA_VERSION,
@@ -13,6 +14,7 @@ from bus_schemas.base import (
     Message,
     Sequencer,
     Vec3,
+    new_epoch,
     pack,
     unpack,
 )
@@ -31,10 +33,13 @@ from bus_schemas.messages import (
     PlanBroadcast,
     RunControl,
     SimClock,
+    SimReport,
+    SimUavReport,
 )
 
 __all__ = [
     "ALL_MESSAGES",
+    "EPOCH_MAX",
     "MAX_ARRAY_SAMPLES",
     "MAX_PAYLOAD_BYTES",
     "SCHEMA_VERSION",
@@ -55,8 +60,11 @@ __all__ = [
     "RunControl",
     "Sequencer",
     "SimClock",
+    "SimReport",
+    "SimUavReport",
     "Vec3",
     "keys",
+    "new_epoch",
     "pack",
     "unpack",
 ]

@@ -2,9 +2,12 @@
 
 Wire format (schema version :data:`SCHEMA_VERSION`): one msgpack map per payload::
 
-    {"kind": "<class name>", "v": 1, "header": {"src": str, "seq": int, "stamp": float}, <fields>...}
+    {"kind": "<class name>", "v": 1, "header": {"src": str, "seq": int, "stamp": float, "epoch": int}, <fields>...}
 
 - ``kind`` names the message class, so unpacking bytes as the wrong class is detected.
+- ``header.epoch`` is the sender's session id (:func:`new_epoch`, drawn once per sender process), so a
+  receiver orders ``seq`` per (src, epoch) and recognises a restarted sender. It was added without a schema
+  version bump: a payload without it (an older sender) decodes with ``epoch = 0``, "no epoch".
 - Floats are msgpack float64. A ``Vec3`` is a 3-element array; a ``(T, 3)`` array (``PlanBroadcast.pos``)
   is an array of ``T`` 3-element arrays (nested lists, language-neutral, no byte-order questions).
 - Every physical float must be finite: NaN/inf is a decode error, and also refused when building a message.
@@ -16,6 +19,7 @@ is accepted where a float is expected). Vectors accept any length-3 sequence (tu
 from __future__ import annotations
 
 import math
+import secrets
 from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
 import msgpack
@@ -35,6 +39,8 @@ Vec3 = Annotated[tuple[FiniteFloat, FiniteFloat, FiniteFloat], Field(strict=Fals
 """A 3-vector ``(x, y, z)`` of finite floats; accepts any length-3 sequence."""
 Vec3Array = Annotated[list[Vec3], Field(strict=False, min_length=1, max_length=MAX_ARRAY_SAMPLES)]
 """A ``(T, 3)`` array as ``T`` Vec3 rows, ``1 <= T <= MAX_ARRAY_SAMPLES``."""
+EPOCH_MAX = 2**63 - 1
+"""Largest header epoch (63 bits: a signed 64-bit integer in every language)."""
 UavId = Annotated[int, Field(strict=True, ge=0, le=65535)]
 """UAV index (0-based)."""
 Tick = Annotated[int, Field(strict=True, ge=0)]
@@ -67,13 +73,21 @@ class Header(WireModel):
     """Per-message header.
 
     ``src``: sender id (e.g. ``"uav3"``, ``"sim"``); ``seq``: per-publisher sequence number (starts at 0,
-    +1 per message); ``stamp``: send time in seconds on the sender's clock (sim time in lockstep, wall
-    time in realtime).
+    +1 per message; a plan's is its tick); ``stamp``: send time in seconds on the sender's clock (sim time in
+    lockstep, wall time in realtime); ``epoch``: the sender's session id, ``1 <= epoch <= EPOCH_MAX`` drawn
+    at random once per sender process (:func:`new_epoch`), or 0 where the sender gives none. ``seq`` is
+    ordered within one (src, epoch): a restarted sender has a new epoch and counts from its own start.
     """
 
     src: Annotated[str, Field(min_length=1, max_length=64)]
     seq: Annotated[int, Field(strict=True, ge=0)]
     stamp: FiniteFloat
+    epoch: Annotated[int, Field(strict=True, ge=0, le=EPOCH_MAX)] = 0
+
+
+def new_epoch() -> int:
+    """A fresh random sender epoch in ``[1, EPOCH_MAX]`` (session id; 0 means "none")."""
+    return secrets.randbits(63) or 1
 
 
 class Message(WireModel):
@@ -106,22 +120,24 @@ class Message(WireModel):
 
 
 class Sequencer:
-    """Makes headers for one publisher: fixed ``src``, ``seq`` counting up from 0.
+    """Makes headers for one publisher: fixed ``src`` and ``epoch``, ``seq`` counting up from 0.
 
-    >>> hdr = Sequencer("uav0").next(stamp=0.02)
+    >>> hdr = Sequencer("uav0", epoch=new_epoch()).next(stamp=0.02)
     """
 
-    def __init__(self, src: str, start: int = 0) -> None:
-        Header(src=src, seq=start, stamp=0.0)  # validates src and start once
+    def __init__(self, src: str, start: int = 0, epoch: int = 0) -> None:
+        Header(src=src, seq=start, stamp=0.0, epoch=epoch)  # validates src, start and epoch once
         self.src = src
         self.seq = start
+        self.epoch = epoch
 
     def next(self, stamp: float) -> Header:
         """Header for the next message sent at ``stamp`` (seconds, sender's clock; must be finite)."""
         stamp = float(stamp)
         if not math.isfinite(stamp):
             raise ValueError(f"header stamp must be finite, got {stamp}")
-        hdr = Header.model_construct(src=self.src, seq=self.seq, stamp=stamp)  # fields checked above
+        # fields checked in __init__
+        hdr = Header.model_construct(src=self.src, seq=self.seq, stamp=stamp, epoch=self.epoch)
         self.seq += 1
         return hdr
 

@@ -9,6 +9,7 @@ Layout (``<swarm>`` is a validated swarm id, ``<i>`` a UAV index)::
     swarmrt/v1/<swarm>/uav/<i>/report     AgentReport     agent i -> supervisor/launcher (end of run)
     swarmrt/v1/<swarm>/clock              SimClock        sim -> all
     swarmrt/v1/<swarm>/control            RunControl      sim -> all (run start / done)
+    swarmrt/v1/<swarm>/sim/report         SimReport       sim -> supervisor (end of run)
     swarmrt/v1/<swarm>/metrics            FormationMetrics supervisor -> all
     swarmrt/v1/<swarm>/mode               ModeRequest     supervisor -> agents
     swarmrt/v1/<swarm>/estop              EStop           anyone -> all
@@ -82,6 +83,11 @@ def report(swarm: str, uav: int) -> str:
 def control(swarm: str) -> str:
     """Key of :class:`RunControl` messages."""
     return f"{swarm_prefix(swarm)}/control"
+
+
+def sim_report(swarm: str) -> str:
+    """Key of the sim's :class:`SimReport` (its parts)."""
+    return f"{swarm_prefix(swarm)}/sim/report"
 
 
 def clock(swarm: str) -> str:

@@ -203,6 +203,11 @@ class AgentReport(Message):
     Timings [ms] are None when nothing was measured (``tick_ms_*`` wall time, ``tick_cpu_ms_*`` CPU time of
     the agent's thread per tick, ``step_cpu_ms_*`` the same for the ``NmpcController.step`` call within it); counters are totals over the run; ``peak_rss_mb`` is
     the process's peak resident memory [MiB]; ``links`` has one entry per incoming neighbour link.
+    Neighbour plans: ``never_heard`` the neighbours not one plan of which reached the controller by the end,
+    ``unheard_neighbour_ticks`` neighbour-ticks flown without any plan of that neighbour, ``plans_other_epoch``
+    plans of a sender epoch other than the accepted one (old, forged or not yet confirmed), ``plans_implausible``
+    plans from the future of the receiver's clock or whose seq ran ahead of their t0, ``neighbour_restarts``
+    epoch changes of neighbours (see ``agents.inbox``).
     """
 
     uav: UavId
@@ -231,6 +236,66 @@ class AgentReport(Message):
     residual_rejected: Count = 0
     step_cpu_ms_median: OptMs = None
     step_cpu_ms_p99: OptMs = None
+    never_heard: Annotated[list[UavId], Field(max_length=64)] = []
+    unheard_neighbour_ticks: Count = 0
+    plans_other_epoch: Count = 0
+    plans_implausible: Count = 0
+    neighbour_restarts: Count = 0
+
+
+SIM_REPORT_PART_UAVS = MAX_ARRAY_SAMPLES
+"""UAVs per :class:`SimReport` part (256): 256 parts of 256 cover the whole :data:`UavId` range (65536 UAVs),
+and one full part packs to ~40 KB, inside the default decode caps (``MAX_PAYLOAD_BYTES``, ``MAX_ARRAY_SAMPLES``)."""
+
+
+class SimUavReport(WireModel):
+    """One UAV's counters in a :class:`SimReport`; not a message itself.
+
+    ``failsafe_entries`` / ``failsafe_releases``: times the position-hold failsafe engaged / was released by
+    a fresh command; ``failsafe_time_s`` sim time flown in failsafe [s]; ``failsafe_worst_drift_m`` largest
+    distance from the hold point while in failsafe [m] (0 if never); ``held`` ticks flown on a held command;
+    ``clamped`` commands changed by the vehicle limits; ``rejected`` commands refused (future tick, non-finite
+    force, wrong UAV).
+    """
+
+    uav: UavId
+    failsafe_entries: Count
+    failsafe_releases: Count
+    failsafe_time_s: NonNegFloat
+    failsafe_worst_drift_m: NonNegFloat
+    held: Count
+    clamped: Count
+    rejected: Count
+
+
+class SimReport(Message):
+    """The sim's final report (OS process ``pid``) after ``ticks`` ticks, published before ``RunControl(done)``.
+
+    Split into ``parts`` messages (``part`` = 0 .. parts-1) of at most :data:`SIM_REPORT_PART_UAVS` UAVs each,
+    ``uavs`` sorted by UAV and distinct within a part; the totals (UAV-ticks ``held`` and ``failsafe_ticks``,
+    commands ``clamped`` and ``rejected``, ``decode_errors`` of commands that failed to decode at the sim) are
+    over the whole swarm and the same in every part.
+    """
+
+    pid: Count
+    ticks: Count
+    part: Annotated[int, Field(strict=True, ge=0, lt=256)]
+    parts: Annotated[int, Field(strict=True, ge=1, le=256)]
+    uavs: Annotated[list[SimUavReport], Field(max_length=SIM_REPORT_PART_UAVS)]
+    held: Count
+    failsafe_ticks: Count
+    clamped: Count
+    rejected: Count
+    decode_errors: Count
+
+    @model_validator(mode="after")
+    def _consistent(self) -> SimReport:
+        if self.part >= self.parts:
+            raise ValueError(f"part {self.part} is not below parts {self.parts}")
+        ids = [u.uav for u in self.uavs]
+        if any(a >= b for a, b in zip(ids, ids[1:], strict=False)):
+            raise ValueError("uavs must be sorted by uav and distinct")
+        return self
 
 
 ALL_MESSAGES: tuple[type[Message], ...] = (
@@ -244,4 +309,5 @@ ALL_MESSAGES: tuple[type[Message], ...] = (
     SimClock,
     RunControl,
     AgentReport,
+    SimReport,
 )

@@ -5,8 +5,12 @@ every agent have declared their *ready* tokens, so no tick-0 message is lost.
 
 Lockstep: tick k+1 starts once a command for tick k has arrived from every live agent, or after
 ``sim.lockstep_timeout_s`` of wall time, in which case the missing UAVs keep their last command (counted).
-Realtime: ticks follow the wall clock (``Rate``); each tick applies the newest command of each UAV.
-At the end it publishes ``RunControl(done)`` and exits.
+Realtime: ticks follow the wall clock (``Rate``); each tick hands the newest command of each UAV (the one
+made for the latest tick, never one for a tick ahead of the sim: rejected) to :meth:`Simulator.step`, which
+ages it by its tick exactly as in lockstep, so a UAV whose agent stopped commanding enters the failsafe after
+``sim.failsafe_after_s`` in both modes. In both, a UAV whose agent's liveliness token has gone (it was seen
+before) is passed as ``lost``: the failsafe engages at once (``sim.failsafe_on_agent_loss``).
+At the end it publishes its :class:`SimReport` (in parts of 256 UAVs), then ``RunControl(done)``, and exits.
 """
 
 from __future__ import annotations
@@ -15,7 +19,8 @@ import logging
 import os
 import time
 
-from bus_schemas import Command, Header, RunControl, SimClock, keys
+from bus_schemas import Command, Header, RunControl, SimClock, SimReport, SimUavReport, keys
+from bus_schemas.messages import SIM_REPORT_PART_UAVS
 from sim.core import Simulator
 from swarmrt import logs
 from swarmrt.bus import Bus
@@ -48,6 +53,8 @@ class SimServer:
         self.sim = Simulator(cfg)
         self.swarm = cfg.swarm
         self.held = 0
+        self._seen: set[int] = set()  # UAVs whose agent token was ever alive
+        self._live: set[int] = set()
 
     def run(self, stop=None) -> int:
         cfg, bus, sim, M = self.cfg, self.bus, self.sim, self.sim.n_uav
@@ -66,6 +73,7 @@ class SimServer:
         state_pubs = [bus.publisher(keys.state(self.swarm, i), block=True) for i in range(M)]
         clock_pub = bus.publisher(keys.clock(self.swarm), block=True)
         ctrl_pub = bus.publisher(keys.control(self.swarm), block=True)
+        report_pub = bus.publisher(keys.sim_report(self.swarm), block=True)
         cmds = bus.subscribe(keys.all_cmds(self.swarm), Command, capacity=64 * M)
         agents = bus.liveliness(keys.all_alive(self.swarm, "agent"))
         wait_ready(bus, self.swarm, M, cfg.sim.startup_timeout_s, stop)
@@ -91,18 +99,28 @@ class SimServer:
             else:
                 rate.sleep()
                 for _, c, _ in cmds.drain():
-                    latest[c.uav] = c
-                got = dict(latest)
-            sim.step(got)
+                    if not 0 <= c.uav < M:
+                        sim.reject(None, f"uav {c.uav} is not in this swarm of {M}")
+                    elif c.k > sim.k:
+                        sim.reject(c.uav, f"made for tick {c.k}, ahead of the sim at tick {sim.k}")
+                    elif c.uav not in latest or c.k > latest[c.uav].k:
+                        latest[c.uav] = c  # newest by its tick; the sim ages it
+                got = latest
+            sim.step(got, self._lost(agents))
         logs.set_sim_time(sim.t)
         if cmds.decode_errors:
             log.warning("dropped %d malformed commands (last: %s)", cmds.decode_errors, cmds.last_error)
         log.info(
-            "done at tick %d: %d held commands, %d UAV-ticks on the hover failsafe; announcing the end",
+            "done at tick %d: %d held commands, %d UAV-ticks in the position-hold failsafe, %d clamped and %d"
+            " rejected commands; announcing the end",
             sim.k,
             sim.held,
             sim.failsafe_ticks,
+            sim.clamped,
+            sim.rejected,
         )
+        for part in sim_reports(sim, os.getpid(), cmds.decode_errors):
+            report_pub.put(part)
         ctrl_pub.put(
             RunControl(
                 header=Header(src="sim", seq=1, stamp=sim.t), event="done", k=sim.k, t=sim.t, pid=os.getpid()
@@ -114,6 +132,12 @@ class SimServer:
         log.info("shutting down")
         return 0
 
+    def _lost(self, agents) -> set[int]:
+        """UAVs whose agent token was alive once and is gone now (updates the live set)."""
+        self._live = _uavs(agents.alive(), self.sim.n_uav)
+        self._seen |= self._live
+        return self._seen - self._live
+
     def _collect(self, cmds, k: int, agents, timeout: float) -> dict[int, Command]:
         """Commands for tick k from every live agent, or whatever arrived before the timeout."""
         got: dict[int, Command] = {}
@@ -123,12 +147,59 @@ class SimServer:
             for _, c, _ in cmds.drain():
                 if c.k == k and 0 <= c.uav < M:
                     got[c.uav] = c
+                elif c.k > k or not 0 <= c.uav < M:  # older ones are late answers: dropped
+                    self.sim.reject(c.uav if 0 <= c.uav < M else None, f"uav {c.uav} tick {c.k} at tick {k}")
             if len(got) == M:
                 return got
             now = time.monotonic()
             if now >= next_live:  # liveliness changes rarely: look every ~10 ms
-                live = {int(key.rsplit("/uav", 1)[-1]) for key in agents.alive() if "/uav" in key}
+                live = _uavs(agents.alive(), M)
                 next_live = now + 0.01
             if (live and live <= set(got)) or now > deadline:
                 return got
             cmds.wait(min(0.01, max(deadline - now, 0.0)))  # blocks until a command arrives: no polling
+
+
+def _uavs(tokens: set[str], n_uav: int) -> set[int]:
+    """UAV indices ``0 <= i < n_uav`` of agent liveliness keys ``.../alive/agent/uav<i>`` (anything else,
+    e.g. a stray token for a UAV not in this swarm, is ignored: it must not stall lockstep)."""
+    out = set()
+    for key in tokens:
+        tail = key.rsplit("/uav", 1)[-1] if "/uav" in key else ""
+        if tail.isascii() and tail.isdigit() and int(tail) < n_uav:
+            out.add(int(tail))
+    return out
+
+
+def sim_reports(sim: Simulator, pid: int, decode_errors: int = 0) -> list[SimReport]:
+    """``sim``'s counters as :class:`SimReport` parts of at most ``SIM_REPORT_PART_UAVS`` UAVs each."""
+    uavs = [
+        SimUavReport(
+            uav=s.uav,
+            failsafe_entries=s.failsafe_entries,
+            failsafe_releases=s.failsafe_releases,
+            failsafe_time_s=s.failsafe_time_s,
+            failsafe_worst_drift_m=s.failsafe_worst_drift_m,
+            held=s.held,
+            clamped=s.clamped,
+            rejected=s.rejected,
+        )
+        for s in sim.report()
+    ]
+    chunks = [uavs[i : i + SIM_REPORT_PART_UAVS] for i in range(0, len(uavs), SIM_REPORT_PART_UAVS)] or [[]]
+    return [
+        SimReport(
+            header=Header(src="sim", seq=n, stamp=sim.t),
+            pid=pid,
+            ticks=sim.k,
+            part=n,
+            parts=len(chunks),
+            uavs=chunk,
+            held=sim.held,
+            failsafe_ticks=sim.failsafe_ticks,
+            clamped=sim.clamped,
+            rejected=sim.rejected,
+            decode_errors=decode_errors,
+        )
+        for n, chunk in enumerate(chunks)
+    ]

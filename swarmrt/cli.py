@@ -2,6 +2,7 @@
 
 swarmrt demo [--out DIR]                      fly the default 3-UAV triangle with link faults
 swarmrt run CONFIG.yaml [--set k=v ...]       spawn sim + agents + supervisor as OS processes
+swarmrt report RUN_DIR                        rebuild metrics.json and plots of a (partial) run folder
 swarmrt bench nmpc|bus|predict|residual|swarm [--json FILE]   benchmarks (print a table, write JSON)
 swarmrt eval prediction|control|formation|noise|horizon|tsne    the paper's tables and figures
 swarmrt train predictor|residual|refiner                        learned models (torch)
@@ -67,7 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
         "  swarmrt run deploy/configs/faults-heavy.yaml        # 20% loss, 100 ms delay\n"
         "  swarmrt run deploy/configs/local_sim.yaml --set nmpc.solver=ipopt --set duration_s=10\n"
         "  swarmrt bench nmpc --json nmpc.json                 # solver benchmark\n"
-        "results go to runs/<time>-<name>/ (metrics.json, ticks.csv, plots, logs/)",
+        "  swarmrt report runs/<time>-<name>                   # rebuild metrics + plots of a killed run\n"
+        "results go to runs/<time>-<name>/ (metrics.json, ticks.csv, plots, logs/)\n"
+        "run/demo exit codes: 0 ok or degraded, 1 a process failed, 2 bad config, 3 safety_violation,\n"
+        "  4 incomplete, 130 interrupted (see swarmrt run --help)",
     )
     logs.add_argument(parser)  # `swarmrt --log-level DEBUG bench ...`; run/demo take it after the command too
     sub = parser.add_subparsers(dest="command", required=True)
@@ -93,7 +97,11 @@ def build_parser() -> argparse.ArgumentParser:
     tsub = tr.add_subparsers(dest="train", required=True)
     for name, (_, help_) in TRAINERS.items():
         tsub.add_parser(name, help=f"{help_} (see: swarmrt train {name} --help)")
-    for name, mod in (("run", "swarmrt.run.launch"), ("demo", "swarmrt.run.launch")):
+    for name, mod in (
+        ("run", "swarmrt.run.launch"),
+        ("demo", "swarmrt.run.launch"),
+        ("report", "swarmrt.run.rebuild"),
+    ):
         try:
             m = importlib.import_module(mod)
         except ModuleNotFoundError:

@@ -4,13 +4,30 @@ Each neighbour j broadcasts a time-stamped plan (:class:`~swarmrt.trajectory.Tra
 absolute time ``t0 + k dt``). UAV i samples it on its own horizon grid ``t + k dt`` (k = 0..N), so a plan that
 arrives late is shifted by exactly its age; past the plan's end it is extrapolated at constant velocity.
 
-Staleness rule (documented fallback): a plan is *fresh* while ``t - plan.t[0] <= stale_after``. Without a
-fresh plan the controller uses, in this order, the neighbour predictor's **forecast** (``forecast``, a
-trajectory from the neighbour's observed history, sampled on the horizon grid and held still after
-``forecast_until``), else the neighbour's **last known position held constant** over the horizon (from
-``last_pos`` if given, else the plan's position at ``t``); it switches the formation term for that neighbour
-off (never chase a ghost) and widens the separation distance to ``d_min + sep_margin + stale_margin``. A
-plan with NaN/inf is rejected the same way and counted in ``NeighbourInput.rejected``.
+Staleness rule (documented fallback), with the plan's age ``a = t - plan.t[0]`` and its end ``plan.t[-1]``:
+
+1. **fresh** (``a <= stale_after``): the plan, separation ``d_min + sep_margin``, formation term on.
+2. **late** (``a > stale_after`` but the plan still covers the start of the horizon, ``t <= plan.t[-1]``): the
+   plan for the part of the horizon it covers and constant-velocity extrapolation from its end beyond (the
+   same sampling as a fresh plan), separation widened to ``d_min + sep_margin + stale_margin``, formation
+   term off. Before this rule every plan older than ``stale_after`` was dropped for the forecast of its first
+   samples, a cliff: formation RMSE 0.004 m at 250 ms delay, 0.25 m at 310 ms, 0.33 m at 500 ms; with it
+   0.004 m at 310-400 ms and 0.008 m at 500 ms. A formation term ramped down with the part still covered did
+   not do better (within 0.002 m on the circle, mixed on the swap scenarios), so it is off, as for every
+   stale source (``docs/BENCHMARKS.md``, "Delay cliff").
+3. Otherwise the neighbour is **stale** (silent: its newest plan ended before ``t``); in this order: the
+   neighbour predictor's **forecast** (``forecast``, a trajectory from the neighbour's observed history,
+   sampled on the horizon grid and held still after ``forecast_until``), else the neighbour's **last known
+   position held constant** over the horizon (``last_pos`` if given, else the plan's first sample, where the
+   neighbour was when it made it: a vehicle that stops commanding is held by its flight controller; the agent's
+   inbox gives that after ``agents.inbox.SILENT_STOP_S`` of silence), else, for a neighbour never heard
+   from, its **assumed** trajectory (``assumed``: the agent gives its formation slot from the scenario
+   reference; assuming nothing let two UAVs pass 0.011 m apart under 100 % plan loss). All three switch the
+   formation term for that neighbour off (never chase a ghost) and widen the separation distance to
+   ``d_min + sep_margin + stale_margin``.
+
+A plan with NaN/inf is rejected (handled as if absent) and counted in ``AlignedNeighbour.rejected``.
+:func:`needs_forecast` says when rule 3 applies, so the caller runs the predictor only then.
 """
 
 from __future__ import annotations
@@ -29,8 +46,9 @@ class NeighbourInput:
     ``plan``: latest received plan or None. ``last_pos`` (3,) [m] and ``last_t`` [s]: last known position
     (e.g. from a state message or the first sample of the last plan), optional. ``d_ref`` [m]: desired
     distance to j (paper's d_ref_ij), or None if j is not a formation partner (separation only).
-    ``forecast``: the neighbour predictor's trajectory, given only when the plan is stale (the only case it
-    is used); ``forecast_until`` [s]: the forecast is held still after this time.
+    ``forecast``: the neighbour predictor's trajectory, given only when :func:`needs_forecast` (the only case
+    it is used); ``forecast_until`` [s]: the forecast is held still after this time. ``assumed``: where j is
+    assumed to be while nothing at all was heard from it (its formation slot), used only then.
     """
 
     uav: int
@@ -40,11 +58,17 @@ class NeighbourInput:
     last_t: float | None = None
     forecast: Trajectory4D | None = None
     forecast_until: float | None = None
+    assumed: Trajectory4D | None = None
 
 
 @dataclass
 class AlignedNeighbour:
-    """Neighbour j on UAV i's horizon grid: ``pos`` (N+1, 3) [m], separation ``d_sep`` [m], flags."""
+    """Neighbour j on UAV i's horizon grid: ``pos`` (N+1, 3) [m], separation ``d_sep`` [m], flags.
+
+    ``formation``: the formation term for j is on (a fresh plan of a formation partner); ``stale``: handled
+    with the wider margin (every source but a fresh plan); ``source``: ``plan`` (fresh), ``late`` (rule 2),
+    ``forecast``, ``last`` or ``assumed`` (rule 3).
+    """
 
     uav: int
     pos: np.ndarray
@@ -53,6 +77,32 @@ class AlignedNeighbour:
     formation: bool
     stale: bool
     rejected: bool = False
+    source: str = "plan"
+
+
+def covers(plan: Trajectory4D, t: float, stale_after: float) -> bool:
+    """True when ``plan`` is fresh or late at tick time ``t`` (rules 1-2): used as a plan."""
+    return t - float(plan.t[0]) <= stale_after or t <= float(plan.t[-1])
+
+
+def needs_forecast(plan: Trajectory4D | None, t: float, stale_after: float) -> bool:
+    """True when a neighbour with newest plan ``plan`` is handled by rule 3 (the predictor's forecast)."""
+    return plan is not None and not covers(plan, t, stale_after)
+
+
+def _from_plan(nb: NeighbourInput, pos: np.ndarray, t: float, d_min: float, sep_margin: float,
+               stale_after: float, stale_margin: float) -> AlignedNeighbour:  # fmt: skip
+    """The AlignedNeighbour of a fresh or late plan of ``nb`` sampled on the grid as ``pos`` (N+1, 3)."""
+    fresh = t - float(nb.plan.t[0]) <= stale_after
+    return AlignedNeighbour(
+        nb.uav,
+        pos,
+        float(nb.d_ref) if nb.d_ref is not None else 0.0,
+        d_min + sep_margin + (0.0 if fresh else stale_margin),
+        fresh and nb.d_ref is not None,
+        stale=not fresh,
+        source="plan" if fresh else "late",
+    )
 
 
 def align_neighbour(
@@ -66,50 +116,33 @@ def align_neighbour(
     stale_margin: float,
     grid: np.ndarray | None = None,
 ) -> AlignedNeighbour | None:
-    """Samples neighbour ``nb`` on ``grid`` = ``t + k dt``, k = 0..horizon (built here if not given).
-    None if nothing at all is known about it."""
+    """Samples neighbour ``nb`` on ``grid`` = ``t + k dt``, k = 0..horizon (built here if not given), by the
+    rule in the module docstring. None if nothing at all is known about it."""
     if grid is None:
         grid = t + dt * np.arange(horizon + 1)
     plan, rejected = nb.plan, False
     if plan is not None and not plan.is_finite():
         plan, rejected = None, True
+    if plan is not None:
+        if covers(plan, t, stale_after):
+            return _from_plan(nb, plan.sample(grid), t, d_min, sep_margin, stale_after, stale_margin)
     d_ref = float(nb.d_ref) if nb.d_ref is not None else 0.0
-    if plan is not None and t - float(plan.t[0]) <= stale_after:
-        return AlignedNeighbour(
-            nb.uav,
-            plan.sample(grid),
-            d_ref,
-            d_min + sep_margin,
-            nb.d_ref is not None,
-            stale=False,
-            rejected=rejected,
-        )
+    d_stale = d_min + sep_margin + stale_margin
     if nb.forecast is not None and nb.forecast.is_finite():
-        return AlignedNeighbour(
-            nb.uav,
-            nb.forecast.sample(grid, nb.forecast_until),
-            d_ref,
-            d_min + sep_margin + stale_margin,
-            formation=False,
-            stale=True,
-            rejected=rejected,
-        )
+        pos = nb.forecast.sample(grid, nb.forecast_until)
+        return AlignedNeighbour(nb.uav, pos, d_ref, d_stale, False, True, rejected, "forecast")
     last = None
     if nb.last_pos is not None and np.all(np.isfinite(nb.last_pos)):
         last = np.asarray(nb.last_pos, dtype=float).reshape(3)
     elif plan is not None:
-        last = plan.sample(np.array([t]))[0]
-    if last is None:
-        return None
-    return AlignedNeighbour(
-        nb.uav,
-        np.tile(last, (horizon + 1, 1)),
-        d_ref,
-        d_min + sep_margin + stale_margin,
-        formation=False,
-        stale=True,
-        rejected=rejected,
-    )
+        last = plan.pos[0]
+    if last is not None:
+        pos = np.tile(last, (grid.size, 1))
+        return AlignedNeighbour(nb.uav, pos, d_ref, d_stale, False, True, rejected, "last")
+    if nb.assumed is not None and nb.assumed.is_finite():
+        pos = nb.assumed.sample(grid)
+        return AlignedNeighbour(nb.uav, pos, d_ref, d_stale, False, True, rejected, "assumed")
+    return None
 
 
 def select_slots(aligned: list[AlignedNeighbour], p_i: np.ndarray, slots: int) -> list[AlignedNeighbour]:
@@ -132,17 +165,18 @@ def align_neighbours(
 ) -> list[AlignedNeighbour]:
     """:func:`align_neighbour` for every input (those with nothing known left out), ``grid`` (N+1,) = t + k dt.
 
-    Fresh plans on a uniform grid (every plan off the bus, :meth:`Trajectory4D.uniform`) of one length and
-    spacing are sampled together in one vectorised pass, the same arithmetic as
-    :meth:`Trajectory4D.sample`: per neighbour, the generic path cost ~30 us of numpy call overhead, ~0.2 ms
-    of a 6-neighbour tick. The rest (stale, forecast, generic or mixed plans) goes one by one.
+    Fresh and late plans (rules 1-2) on a uniform grid (every plan off the bus, :meth:`Trajectory4D.uniform`)
+    of one length and spacing are sampled together in one vectorised pass, the same arithmetic as
+    :meth:`Trajectory4D.sample`, and given the same flags as :func:`align_neighbour`: per neighbour, the generic
+    path cost ~30 us of numpy call overhead, ~0.2 ms of a 6-neighbour tick. The rest (stale, forecast, generic
+    or mixed plans) goes one by one.
     """
     out: list[AlignedNeighbour | None] = [None] * len(nbs)
     batch: list[int] = []
     shape = None
     for n, nb in enumerate(nbs):
         p = nb.plan
-        if p is not None and p.dt is not None and t - float(p.t[0]) <= stale_after:
+        if p is not None and p.dt is not None and covers(p, t, stale_after):
             key = (p.pos.shape[0], p.dt, p.vel is not None)
             if shape is None or key == shape:
                 shape = key
@@ -158,11 +192,7 @@ def align_neighbours(
             t0 = np.array([float(p.t[0]) for p in plans])
             samples = _sample_batch(pos, plans, t0, grid)
             for b, n in enumerate(batch):
-                nb = nbs[n]
-                d_ref = float(nb.d_ref) if nb.d_ref is not None else 0.0
-                out[n] = AlignedNeighbour(
-                    nb.uav, samples[b], d_ref, d_min + sep_margin, nb.d_ref is not None, stale=False
-                )
+                out[n] = _from_plan(nbs[n], samples[b], t, d_min, sep_margin, stale_after, stale_margin)
         else:  # a bad plan among them: the one-by-one path rejects it and counts it
             for n in batch:
                 out[n] = align_neighbour(

@@ -51,7 +51,10 @@ def resolve(args: argparse.Namespace, role: str = "") -> ProcessArgs:
 
 
 def die_with_parent() -> None:
-    """Linux: deliver SIGTERM to this process when its parent dies (no orphans if the launcher is killed)."""
+    """Linux: deliver SIGTERM to this process when its parent dies (no orphans if the launcher is killed).
+
+    The launcher's children arm it before their first import (:mod:`swarmrt.run._boot`); calling it again
+    here is harmless and covers processes started by hand or by a service manager."""
     try:
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
@@ -59,13 +62,38 @@ def die_with_parent() -> None:
         pass
 
 
-class Stop:
-    """SIGTERM/SIGINT set a flag that the loop checks, so ``with Bus(...)`` always closes the session."""
+STOP_GRACE_S = 4.0
+"""After SIGTERM/SIGINT a process has this long to leave its loop; then :class:`Stop` raises SystemExit,
+which still unwinds ``with Bus(...)``. It is shorter than the launcher's 5 s before SIGKILL, and it ends a
+process caught in a wait that does not look at the flag (e.g. start-up) when its parent died."""
 
-    def __init__(self) -> None:
+
+class Stop:
+    """SIGTERM/SIGINT set a flag that the loop checks, so ``with Bus(...)`` always closes the session.
+
+    A process that has not exited ``grace_s`` after the first signal gets ``SystemExit(143)`` (SIGALRM);
+    :meth:`disarm` cancels that once the loop has ended (e.g. while the supervisor writes its plots).
+    """
+
+    def __init__(self, grace_s: float | None = STOP_GRACE_S) -> None:
         self.requested = False
+        self.grace_s = grace_s
         signal.signal(signal.SIGTERM, self._handler)
         signal.signal(signal.SIGINT, self._handler)
 
     def _handler(self, signum, frame) -> None:  # noqa: ARG002
+        first = not self.requested
         self.requested = True
+        if first and self.grace_s and hasattr(signal, "setitimer"):
+            signal.signal(signal.SIGALRM, self._overdue)
+            signal.setitimer(signal.ITIMER_REAL, self.grace_s)
+
+    def _overdue(self, signum, frame) -> None:  # noqa: ARG002
+        print(f"still running {self.grace_s:g} s after SIGTERM: exiting", file=sys.stderr, flush=True)
+        raise SystemExit(143)
+
+    def disarm(self) -> None:
+        """Cancel the SystemExit that follows a signal (the loop has ended and is finishing up)."""
+        if hasattr(signal, "setitimer"):
+            signal.setitimer(signal.ITIMER_REAL, 0)
+        self.grace_s = None

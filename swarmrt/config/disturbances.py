@@ -13,7 +13,18 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Fie
 
 
 def _broadcast3(v: object) -> object:
-    return (float(v),) * 3 if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+    if isinstance(v, (int, float)) and not isinstance(v, bool):
+        try:
+            return (float(v),) * 3
+        except OverflowError:
+            raise ValueError("too large for a float") from None
+    return v
+
+
+def _finite(v: tuple[float, float, float]) -> tuple[float, float, float]:
+    if not all(np.isfinite(c) for c in v):
+        raise ValueError(f"components must be finite, got {v}")
+    return v
 
 
 def _nonneg(v: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -22,7 +33,7 @@ def _nonneg(v: tuple[float, float, float]) -> tuple[float, float, float]:
     return v
 
 
-Vec3 = Annotated[tuple[float, float, float], BeforeValidator(_broadcast3)]
+Vec3 = Annotated[tuple[float, float, float], BeforeValidator(_broadcast3), AfterValidator(_finite)]
 NonNegVec3 = Annotated[tuple[float, float, float], BeforeValidator(_broadcast3), AfterValidator(_nonneg)]
 
 

@@ -10,8 +10,9 @@ from __future__ import annotations
 import inspect
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
+import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -34,7 +35,7 @@ class ScenarioConfig(_Strict):
     """Named scenario from :data:`swarmrt.scenarios.SCENARIOS` and keyword overrides of its factory."""
 
     name: str = "triangle-circle"
-    params: dict[str, float | int] = {}
+    params: dict[str, Annotated[float, Field(allow_inf_nan=False)] | int] = {}
 
     @model_validator(mode="after")
     def _known(self) -> ScenarioConfig:
@@ -48,7 +49,7 @@ class ScenarioConfig(_Strict):
                 )
         try:
             make_scenario(self.name, **self.params)
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, ArithmeticError) as exc:
             raise ValueError(f"params: {exc}") from None
         return self
 
@@ -62,7 +63,24 @@ class SimConfig(_Strict):
         0.0, ge=0, description="std of a seeded random offset of every UAV's start position [m]"
     )
     failsafe_after_s: float = Field(
-        0.5, gt=0, description="sim time without commands after which a UAV's flight controller hovers"
+        0.5,
+        gt=0,
+        description="sim time without a fresh command after which a UAV's flight controller holds its "
+        "position (sim.failsafe)",
+    )
+    failsafe_on_agent_loss: bool = Field(
+        True,
+        description="enter the position-hold failsafe at once when a UAV's agent liveliness token goes "
+        "(processes only), instead of after failsafe_after_s",
+    )
+    max_thrust_n: float = Field(
+        31.0,
+        gt=0,
+        le=1e4,
+        description="vehicle limit: max collective thrust [N] (default covers the NMPC box, |(12,12,25)| = 30.2 N)",
+    )
+    max_tilt_deg: float = Field(
+        60.0, gt=0, lt=90, description="vehicle limit: max angle between the thrust and world z [deg]"
     )
 
 
@@ -110,6 +128,15 @@ class AgentConfig(_Strict):
 class SupervisorConfig(_Strict):
     print_every_s: float = Field(1.0, gt=0, description="live status line period (wall)")
     final_timeout_s: float = Field(10.0, gt=0, description="wait for the agents' final reports")
+    flush_every_s: float = Field(
+        1.0, gt=0, description="ticks.csv rows are flushed to disk this often (wall or sim time, first)"
+    )
+    checkpoint_every_s: float = Field(
+        2.0, gt=0, description="metrics.json is rewritten (atomically, running) this often (wall or sim)"
+    )
+    degraded_formation_rmse_m: float = Field(
+        0.10, gt=0, description="verdict 'degraded' when the formation RMSE is above this [m]"
+    )
 
 
 class BusSection(_Strict):
@@ -122,7 +149,7 @@ class BusSection(_Strict):
 class RunConfig(_Strict):
     swarm: str = Field("default", pattern=r"^[A-Za-z0-9_\-]+$")
     clock: Literal["lockstep", "realtime"] = "lockstep"
-    duration_s: float = Field(30.0, gt=0, description="simulated time [s]")
+    duration_s: float = Field(30.0, gt=0, allow_inf_nan=False, description="simulated time [s]")
     seed: int = 0
     scenario: ScenarioConfig = ScenarioConfig()
     nmpc: NmpcConfig = NmpcConfig()
@@ -131,6 +158,31 @@ class RunConfig(_Strict):
     supervisor: SupervisorConfig = SupervisorConfig()
     links: LinkConfig = LinkConfig()
     bus: BusSection = BusSection()
+
+    @model_validator(mode="after")
+    def _separation_margins(self) -> RunConfig:
+        """The formation's closest pair (d_ref_ij of the base offsets) must exceed nmpc.d_min + sep_margin:
+        otherwise the separation constraint and the formation fight at every tick."""
+        sc = self.build_scenario()
+        if sc.n_uav < 2:
+            return self
+        d = sc.reference.d_ref()
+        d = d[np.triu_indices(sc.n_uav, 1)]
+        d = d[np.isfinite(d) & (d > 0)]
+        if not d.size:
+            return self
+        need = self.nmpc.d_min + self.nmpc.sep_margin
+        closest = float(d.min())
+        if closest <= need:
+            key = f"scenario {self.scenario.name}"
+            if "d_ref" in self.scenario.params:
+                key = "scenario.params.d_ref"
+            how = "below" if closest < need else "not above"
+            raise ValueError(
+                f"{key}: {closest:.3g} m (the formation's closest pair) is {how} nmpc.d_min + "
+                f"nmpc.sep_margin = {need:.3g} m"
+            )
+        return self
 
     def residual_for(self, uav: int) -> ResidualChoice:
         """UAV ``uav``'s residual model and checkpoint (a learned model without ``ckpt`` gets the shipped
@@ -173,7 +225,11 @@ def parse_overrides(items: list[str] | None) -> list[tuple[str, Any]]:
         key, sep, raw = item.partition("=")
         if not sep or not key.strip():
             raise ConfigError(f"--set expects key=value, got {item!r}")
-        out.append((key.strip(), yaml.safe_load(raw) if raw.strip() else None))
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else None
+        except yaml.YAMLError as exc:
+            raise ConfigError(f"--set {key.strip()}: not a YAML value ({str(exc).splitlines()[0]})") from None
+        out.append((key.strip(), value))
     return out
 
 
@@ -181,6 +237,9 @@ def format_validation_error(exc: ValidationError) -> str:
     lines = []
     for e in exc.errors():
         loc = ".".join(str(p) for p in e["loc"] if not str(p).startswith("function-"))
+        if not loc and e["type"] == "value_error":  # a cross-check of several keys: its message names them
+            lines.append(str(e["msg"]).removeprefix("Value error, "))
+            continue
         lines.append(f"{loc or '<root>'}: {e['msg']}")
     return "; ".join(lines)
 

@@ -1,12 +1,18 @@
 """``swarmrt run`` / ``swarmrt demo``: start the sim, M agents and the supervisor as separate OS processes.
 
-Each child is ``python -m sim|agents|swarmrt.run.supervisor`` (fork+exec, never a bare fork after zenoh is
-loaded), with its own zenoh peer session on loopback: multicast scouting off, each listening on its own
-port and connecting to every process started before it. Each child's stdout and stderr (its log lines,
+Each child is ``python -m swarmrt.run._boot <launcher pid> sim|agents|swarmrt.run.supervisor ...`` (fork+exec,
+never a bare fork after zenoh is loaded): the bootstrap arms the parent-death signal and checks that the
+launcher is still its parent before importing anything, so killing the launcher even while it spawns leaves
+no orphan. Each child has its own zenoh peer session on loopback: multicast scouting off, each listening on
+its own port and connecting to every process started before it. Each child's stdout and stderr (its log lines,
 see :mod:`swarmrt.logs`; ``--log-level`` is passed on) go to ``OUT/logs/<name>.log``. A child that exits
 non-zero fails the run: the launcher logs its name and the tail of its log and stops the rest.
 Ctrl-C / SIGTERM stops every child (SIGTERM, then SIGKILL after 5 s); children also get SIGTERM if the
 launcher dies (PR_SET_PDEATHSIG), so no process is left behind.
+
+Exit codes of ``swarmrt run`` / ``swarmrt demo`` (:data:`EXIT_HELP`): 0 verdict ``ok`` or ``degraded``,
+1 a child process failed, 2 bad config, 3 verdict ``safety_violation``, 4 verdict ``incomplete``,
+130 interrupted. The verdict and its one-line reason are printed (from ``metrics.json``).
 """
 
 from __future__ import annotations
@@ -27,8 +33,17 @@ from swarmrt import logs
 from swarmrt.config import ConfigError, ResidualChoice, RunConfig, dump_config, load_config
 from swarmrt.fileio import atomic_write_text
 from swarmrt.residual import NO_CHECKPOINT
+from swarmrt.run.report import EXIT_CODES
+from swarmrt.runcontrol import SIM_PID_ENV
 
 log = logging.getLogger(__name__)
+EXIT_HELP = (
+    "exit codes: 0 verdict ok or degraded (formation RMSE above supervisor.degraded_formation_rmse_m), "
+    "1 a child process failed, 2 bad config, 3 verdict safety_violation (separation below nmpc.d_min), "
+    "4 verdict incomplete (aborted, ticks or final reports missing), 130 interrupted"
+)
+RUN_FILES = ("metrics.json", "ticks.csv", "trajectories_3d.png", "distances.png", "tracking.png")
+"""What a run leaves in its folder; a new run in the same folder removes a previous run's first."""
 
 
 @dataclass
@@ -78,7 +93,8 @@ class Launcher:
         earlier: list[int],
         cfg_path: Path,
     ) -> None:
-        cmd = [sys.executable, "-m", module, "--config", str(cfg_path), "--listen", f"tcp/127.0.0.1:{port}"]
+        boot = [sys.executable, "-m", "swarmrt.run._boot", str(os.getpid()), module]
+        cmd = [*boot, "--config", str(cfg_path), "--listen", f"tcp/127.0.0.1:{port}"]
         for p in earlier:
             cmd += ["--connect", f"tcp/127.0.0.1:{p}"]
         cmd += [*extra, "--log-level", self.log_level]
@@ -86,6 +102,11 @@ class Launcher:
         log_path = self.out / "logs" / f"{name}.log"
         fh = open(log_path, "wb")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
+        sim = next((c for c in self.children if c.role == "sim" and c.proc.poll() is None), None)
+        if sim is not None:  # a process started after the sim knows whose RunControl to obey
+            env[SIM_PID_ENV] = str(sim.proc.pid)
+        else:
+            env.pop(SIM_PID_ENV, None)
         proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
         fh.close()
         self.children.append(Child(name, role, proc, log_path))
@@ -94,6 +115,11 @@ class Launcher:
     def start(self) -> None:
         cfg = self.cfg
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        old = [n for n in RUN_FILES if (self.out / n).exists()]
+        if old:  # a restarted supervisor resumes a run folder; a new run must not
+            log.warning("%s holds a previous run: replacing its %s", self.out, ", ".join(old))
+            for n in old:
+                (self.out / n).unlink()
         cfg_path = self.out / "config.yaml"
         atomic_write_text(cfg_path, dump_config(cfg))
         M = cfg.n_uav
@@ -143,7 +169,8 @@ class Launcher:
             print(lines[-1], flush=True)
 
     def wait(self) -> int:
-        """0 when every child exits 0; otherwise the first failure is reported and the rest stopped."""
+        """0 when every child exits 0; 4 when the supervisor exits 4 (the run is incomplete, see its
+        metrics.json); otherwise 1: the first failure is reported and the rest stopped."""
         self._log_pos = 0
         last_echo = time.monotonic()
         while True:
@@ -155,6 +182,10 @@ class Launcher:
                 rc = c.proc.poll()
                 if rc is None:
                     running += 1
+                elif rc == 4 and c.role == "supervisor":
+                    log.warning("the supervisor reports an incomplete run (exit 4); stopping the others")
+                    self.stop()
+                    return 4
                 elif rc != 0:
                     log.error(
                         "%s (pid %d) exited with code %d, stopping the others; last lines of %s:\n%s",
@@ -247,24 +278,48 @@ def run(cfg: RunConfig, out: Path, log_level: str | None = None) -> int:
         return 130
     finally:
         signal.signal(signal.SIGTERM, old)
-    if rc == 0:
-        _summary(out)
-    return rc
+    return exit_code(rc, out)
 
 
-def _summary(out: Path) -> None:
-    path = out / "metrics.json"
-    if not path.is_file():
-        log.warning("no metrics.json in %s", out)
-        return
-    m = json.loads(path.read_text())
+def exit_code(rc: int, out: Path) -> int:
+    """``swarmrt run``'s exit code from the launcher's ``rc`` and the verdict in ``out/metrics.json``
+    (module docstring); prints the summary and the verdict's one-line reason."""
+    m = _read_metrics(out)
+    if m is not None and rc in (0, 4):
+        _summary(out, m)
+    if m is None or "verdict" not in m:
+        print(f"swarmrt: verdict incomplete: no metrics.json with a verdict in {out}", file=sys.stderr)
+        return 1 if rc == 1 else EXIT_CODES["incomplete"]
+    v, why = m["verdict"], m.get("verdict_reason", "")
+    if m.get("status") == "running":  # its last checkpoint: the supervisor did not get to write the end
+        v, why = "incomplete", f"the supervisor died before the end of the run (run `swarmrt report {out}`)"
+    print(f"swarmrt: verdict {v}: {why}", file=sys.stdout if v in ("ok", "degraded") else sys.stderr)
+    return 1 if rc == 1 else EXIT_CODES.get(v, EXIT_CODES["incomplete"])
+
+
+def _read_metrics(out: Path) -> dict | None:
+    try:
+        m = json.loads((out / "metrics.json").read_text())
+    except (OSError, ValueError):
+        log.warning("no readable metrics.json in %s", out)
+        return None
+    return m if isinstance(m, dict) else None
+
+
+def _f(x, fmt: str, unit: str = "") -> str:
+    """``x`` formatted, or ``n/a`` when the metric could not be computed (null in metrics.json)."""
+    return f"{x:{fmt}}{unit}" if isinstance(x, (int, float)) else "n/a"
+
+
+def _summary(out: Path, m: dict) -> None:
     lk = m.get("links", {})
     sent = sum(v["received"] for v in lk.values()) or 0
     drop = sum(v["dropped_injected"] for v in lk.values())
     print(
-        f"swarmrt: formation RMSE {m['formation_rmse_m']:.4f} m | tracking RMSE {m['tracking_rmse_m']:.4f} m | "
-        f"min separation {m['min_separation_m']:.3f} m (d_min {m['d_min_m']} m) | injected loss "
-        f"{drop}/{sent} plans | deadline misses {m['deadline_miss_rate']:.2%} | wall {m['wall_time_s']:.1f} s"
+        f"swarmrt: formation RMSE {_f(m.get('formation_rmse_m'), '.4f', ' m')} | tracking RMSE "
+        f"{_f(m.get('tracking_rmse_m'), '.4f', ' m')} | min separation {_f(m.get('min_separation_m'), '.3f', ' m')}"
+        f" (d_min {m.get('d_min_m')} m) | injected loss {drop}/{sent} plans | deadline misses "
+        f"{_f(m.get('deadline_miss_rate'), '.2%')} | wall {_f(m.get('wall_time_s'), '.1f', ' s')}"
     )
     print(
         f"swarmrt: results in {out}/ (metrics.json, ticks.csv, trajectories_3d.png, distances.png, tracking.png)"
@@ -299,6 +354,7 @@ def add_run_parser(sub) -> None:
         help="run a config: sim + one process per UAV + supervisor",
         description="Spawn the sim, M agents and the supervisor as separate OS processes over "
         "zenoh on loopback, wait for them, and write the run folder.",
+        epilog=EXIT_HELP,
     )
     p.add_argument("config", help="run config YAML (see deploy/configs/)")
     p.add_argument(
@@ -320,6 +376,7 @@ def add_demo_parser(sub) -> None:
         description="3 UAVs in a triangle (d_ref 1.5 m) on a circle, 30 s of sim time in lockstep "
         "with 10%% loss and 50 ms delay on every UAV->UAV link; each UAV is its own "
         "process. Writes metrics.json, ticks.csv and plots.",
+        epilog=EXIT_HELP,
     )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<time>-demo)")

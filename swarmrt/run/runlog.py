@@ -17,11 +17,19 @@ Layout of ``out_dir`` (created if missing)::
 
 Floats are written with Python's shortest round-trip ``repr`` (``nan``/``inf`` spelled as such), so
 :func:`read_ticks_csv` gives the arrays back bit for bit.
+
+Two writers make the same file: :func:`write_ticks_csv` (whole table, atomically) and :class:`TicksAppender`
+(the supervisor during a run: header first, then whole rows appended and flushed about once per second, so a
+killed run leaves every row up to the last flush). An appended file can end in a half-written line only if
+the writer died inside a write; ``read_ticks_csv(path, partial=True)`` drops such a tail, and an appender
+reopened on the file (a restarted supervisor) cuts it off before appending.
 """
 
 from __future__ import annotations
 
 import csv
+import io
+import os
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -43,6 +51,7 @@ _RE_POS = re.compile(r"^uav(\d+)_([xyz])$")
 _RE_REF = re.compile(r"^uav(\d+)_ref_([xyz])$")
 _RE_ERR = re.compile(r"^uav(\d+)_track_err$")
 _RE_PAIR = re.compile(r"^d_(\d+)_(\d+)$")
+_EOL = "\r\n"  # what csv.writer ends its rows with: both writers make the same bytes
 
 
 def _reserved(name: str) -> bool:
@@ -52,7 +61,8 @@ def _reserved(name: str) -> bool:
 @dataclass
 class Ticks:
     """Contents of ``ticks.csv``: ``t`` (K,) [s], ``pos``/``ref`` (K, M, 3) [m], ``track_err`` (K, M) [m],
-    ``pair_dist`` (K, P) [m] for ``pairs``, and ``extra`` name -> (K,)."""
+    ``pair_dist`` (K, P) [m] for ``pairs``, ``extra`` name -> (K,), and ``dropped_rows``: trailing rows of a
+    partial file left out by ``read_ticks_csv(partial=True)``."""
 
     t: np.ndarray
     pos: np.ndarray
@@ -61,6 +71,7 @@ class Ticks:
     pair_dist: np.ndarray
     pairs: list[Pair]
     extra: dict[str, np.ndarray] = field(default_factory=dict)
+    dropped_rows: int = 0
 
 
 def _fmt(x: float) -> str:
@@ -92,14 +103,11 @@ def write_ticks_csv(
         if col.shape != (k,):
             raise ValueError(f"extra column {name!r} must have shape ({k},), got {col.shape}")
 
-    header = ["t"]
+    header = ticks_header(m, pairs, list(extra))
     blocks = [t[:, None]]
     for i in range(m):
-        header += [f"uav{i}_{a}" for a in _AXES] + [f"uav{i}_ref_{a}" for a in _AXES] + [f"uav{i}_track_err"]
         blocks += [pos[:, i], ref[:, i], err[:, i, None]]
-    header += [f"d_{i}_{j}" for i, j in pairs]
     blocks.append(dist)
-    header += list(extra)
     blocks += [c[:, None] for c in extra.values()]
     table = np.concatenate(blocks, axis=1) if k else np.zeros((0, len(header)))
 
@@ -111,13 +119,134 @@ def write_ticks_csv(
     return Path(path)
 
 
-def read_ticks_csv(path: PathLike) -> Ticks:
-    """Read a ``ticks.csv`` written by :func:`write_ticks_csv` back into arrays."""
+def ticks_header(m: int, pairs: Sequence[Pair], extra: Sequence[str] = ()) -> list[str]:
+    """Column names of ``ticks.csv`` for ``m`` UAVs, ``pairs`` and ``extra`` columns (module docstring)."""
+    header = ["t"]
+    for i in range(m):
+        header += [f"uav{i}_{a}" for a in _AXES] + [f"uav{i}_ref_{a}" for a in _AXES] + [f"uav{i}_track_err"]
+    return header + [f"d_{i}_{j}" for i, j in pairs] + list(extra)
+
+
+class TicksAppender:
+    """``ticks.csv`` written while the run goes: :meth:`append` one tick at a time, :meth:`flush` to disk.
+
+    Opening an empty or missing file writes the header. Opening an existing file (a restarted writer)
+    checks that its header is the same (ValueError otherwise: another run's file is never appended to),
+    cuts off a half-written last line, and appends after the rows already there (``rows_on_disk``).
+    Each flush is one ``os.write`` of whole lines on an ``O_APPEND`` descriptor (then ``fsync`` unless
+    ``sync=False``): a reader, or a killed writer's folder, has whole rows up to the last flush.
+    ``pos``/``ref`` (M, 3) [m], ``t`` [s].
+    """
+
+    def __init__(self, path: PathLike, m: int, pairs: Sequence[Pair] | None = None) -> None:
+        self.path, self.m = Path(path), int(m)
+        self.pairs = all_pairs(self.m) if pairs is None else [(int(i), int(j)) for i, j in pairs]
+        self.header = ticks_header(self.m, self.pairs)
+        self._idx = np.asarray(self.pairs, dtype=int).reshape(-1, 2)
+        self._buf: list[str] = []
+        self.rows_on_disk = self._prepare()
+        self.rows = self.rows_on_disk
+        self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+        if self.rows_on_disk < 0:  # new file: header first
+            self.rows_on_disk = self.rows = 0
+            self._write(",".join(self.header) + _EOL)
+
+    def _prepare(self) -> int:
+        """Rows already in the file (-1: no file or no header yet); cuts a partial last line."""
+        try:
+            data = self.path.read_bytes()
+        except FileNotFoundError:
+            return -1
+        end = data.rfind(b"\n") + 1
+        if end < len(data):
+            with open(self.path, "r+b") as f:  # a writer died inside a write: drop the half line
+                f.truncate(end)
+        if end == 0:
+            return -1
+        lines = data[:end].decode("utf-8").splitlines()
+        if lines[0].split(",") != self.header:
+            raise ValueError(
+                f"{self.path}: its header is not this run's ({len(lines[0].split(','))} columns, expected "
+                f"{len(self.header)}): not appending to another run's ticks.csv"
+            )
+        return len(lines) - 1
+
+    def append(self, t: float, pos: np.ndarray, ref: np.ndarray) -> None:
+        """Buffer one tick's row (written by the next :meth:`flush`)."""
+        pos = np.asarray(pos, dtype=float).reshape(self.m, 3)
+        ref = np.asarray(ref, dtype=float).reshape(self.m, 3)
+        err = np.linalg.norm(pos - ref, axis=-1)
+        dist = np.linalg.norm(pos[self._idx[:, 0]] - pos[self._idx[:, 1]], axis=-1) if self.pairs else []
+        vals = [float(t)]
+        for i in range(self.m):
+            vals += [*pos[i], *ref[i], err[i]]
+        vals += list(dist)
+        self._buf.append(",".join(_fmt(x) for x in vals) + _EOL)
+        self.rows += 1
+
+    def flush(self, sync: bool = True) -> int:
+        """Write the buffered rows (a killed writer keeps them); ``sync`` also fsyncs (a power cut keeps
+        them too). Returns how many rows were written."""
+        n = len(self._buf)
+        if n:
+            self._write("".join(self._buf), sync)
+            self._buf.clear()
+            self.rows_on_disk += n
+        elif sync and self._fd is not None:
+            os.fsync(self._fd)
+        return n
+
+    def _write(self, text: str, sync: bool = True) -> None:
+        if self._fd is None:
+            raise ValueError(f"{self.path}: appender is closed")
+        data = text.encode("utf-8")
+        while data:
+            data = data[os.write(self._fd, data) :]
+        if sync:
+            os.fsync(self._fd)
+
+    def close(self) -> None:
+        """Flush and close (idempotent)."""
+        if self._fd is not None:
+            self.flush()
+            os.close(self._fd)
+            self._fd = None
+
+    def __enter__(self) -> TicksAppender:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def read_ticks_csv(path: PathLike, partial: bool = False) -> Ticks:
+    """Read a ``ticks.csv`` written by :func:`write_ticks_csv` or :class:`TicksAppender` back into arrays.
+
+    ``partial=True`` (a file whose writer may have been killed): a last line without its newline, and
+    trailing rows that do not parse or have the wrong number of fields, are dropped (counted in
+    ``Ticks.dropped_rows``) instead of raising.
+    """
     with open(path, newline="", encoding="utf-8") as f:
-        rows = list(csv.reader(f))
+        text = f.read()
+    dropped = 0
+    if partial and text and not text.endswith("\n"):
+        text, dropped = text[: text.rfind("\n") + 1], 1
+    rows = [r for r in csv.reader(io.StringIO(text)) if r]
     if not rows or not rows[0] or rows[0][0] != "t":
         raise ValueError(f"{path}: not a ticks.csv (first column must be 't')")
     header, body = rows[0], rows[1:]
+    if partial:
+        good = 0
+        for r in body:
+            try:
+                if len(r) != len(header):
+                    raise ValueError
+                [float(x) for x in r]
+            except ValueError:
+                break
+            good += 1
+        dropped += len(body) - good
+        body = body[:good]
     data = np.array([[float(x) for x in r] for r in body], dtype=float).reshape(len(body), len(header))
     m = 1 + max((int(mt.group(1)) for h in header if (mt := _RE_POS.match(h))), default=-1)
     k = data.shape[0]
@@ -142,7 +271,9 @@ def read_ticks_csv(path: PathLike) -> Ticks:
         else:
             extra[h] = col.copy()
     dist = np.stack(pair_cols, axis=1) if pair_cols else np.zeros((k, 0))
-    return Ticks(t=t, pos=pos, ref=ref, track_err=err, pair_dist=dist, pairs=pairs, extra=extra)
+    return Ticks(
+        t=t, pos=pos, ref=ref, track_err=err, pair_dist=dist, pairs=pairs, extra=extra, dropped_rows=dropped
+    )
 
 
 def write_run_folder(
@@ -157,23 +288,26 @@ def write_run_folder(
     extra_columns: Mapping[str, np.ndarray] | None = None,
     d_min: float | None = None,
     plots: bool = True,
+    ticks: bool = True,
 ) -> dict[str, Path]:
     """Write the run folder (layout in the module docstring); returns ``{file name: path}``.
 
     ``t`` (K,) [s]; ``pos``/``ref`` (K, M, 3) [m]; ``pairs`` the pairs whose distances are logged and plotted
     (None: all pairs); ``d_ref`` desired distances (see :mod:`swarmrt.metrics`); ``d_min`` [m] the safety
-    separation drawn in ``distances.png``; ``plots=False`` skips the PNGs.
+    separation drawn in ``distances.png``; ``plots=False`` skips the PNGs; ``ticks=False`` leaves
+    ``ticks.csv`` as it is (a :class:`TicksAppender` already wrote it).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     pos = np.asarray(pos, dtype=float)
     pairs = all_pairs(pos.shape[1]) if pairs is None else list(pairs)
-    written = {
-        METRICS_JSON: atomic_write_json(out / METRICS_JSON, dict(metrics)),
-        TICKS_CSV: write_ticks_csv(
+    written = {METRICS_JSON: atomic_write_json(out / METRICS_JSON, dict(metrics))}
+    if ticks:
+        written[TICKS_CSV] = write_ticks_csv(
             out / TICKS_CSV, t=t, pos=pos, ref=ref, pairs=pairs, extra_columns=extra_columns
-        ),
-    }
+        )
+    else:
+        written[TICKS_CSV] = out / TICKS_CSV
     if plots:
         from swarmrt import plots as _plots  # matplotlib only when figures are wanted
 

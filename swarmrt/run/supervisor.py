@@ -1,14 +1,29 @@
 """Supervisor (ground-station) process: subscribes to everything, computes formation metrics live, prints a
-status line, and at the end writes the run folder (``metrics.json``, ``ticks.csv``, plots).
+status line, and records the run folder *while the run goes*, so a killed supervisor loses at most the last
+~2 s (see :mod:`swarmrt.run.recorder`):
+
+* ``ticks.csv``: rows appended per tick and flushed every ``supervisor.flush_every_s`` (1 s);
+* ``metrics.json``: rewritten atomically every ``supervisor.checkpoint_every_s`` (2 s) with ``status``
+  ``running``, and at the end with ``complete`` or ``aborted`` and the ``verdict`` (:mod:`swarmrt.run.report`);
+* both periods count in wall time and in sim time, whichever comes first (lockstep can run 10x faster
+  than the wall clock), so the loss is bounded on both clocks;
+* the plots at the end (``swarmrt report RUN_DIR`` rebuilds them for a partial run).
+
+Started on a folder that already has a ``ticks.csv`` (a restarted supervisor, same ``--out``), it resumes:
+appends after the recorded ticks, and the metrics cover all of them.
 
 It declares its *ready* token only after all its subscriptions exist, and the sim waits for it, so it
-sees tick 0. The run ends when the sim publishes ``RunControl(done)`` and every agent's final report has
-arrived (or ``supervisor.final_timeout_s`` passed).
+sees tick 0. It counts the agents by their liveliness tokens (and logs one going or coming back), obeys
+``RunControl`` only through :func:`swarmrt.runcontrol.trusted_control` (rejections counted), and ends when
+the sim's ``RunControl(done)`` and every agent's final report arrived (or ``supervisor.final_timeout_s``
+passed), when it is stopped (SIGTERM/SIGINT), or ``final_timeout_s`` after the sim's token vanished
+without a ``done`` (status ``aborted``). Exit code: 0, or 4 when the run is incomplete.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import os
 import sys
@@ -17,16 +32,28 @@ from pathlib import Path
 
 import numpy as np
 
-from bus_schemas import AgentReport, AgentStatus, DroneState, FormationMetrics, Header, RunControl, keys
+from bus_schemas import (
+    AgentReport,
+    AgentStatus,
+    DroneState,
+    FormationMetrics,
+    Header,
+    RunControl,
+    SimReport,
+    keys,
+)
 from swarmrt import logs
 from swarmrt.bus import Bus
-from swarmrt.config import RunConfig
-from swarmrt.metrics import LiveMetrics
+from swarmrt.config import RunConfig, dump_config
+from swarmrt.fileio import atomic_write_json, atomic_write_text
 from swarmrt.procargs import ProcessArgs, Stop, add_common, die_with_parent, resolve
-from swarmrt.run.report import assemble, formation_metrics
-from swarmrt.run.runlog import write_run_folder
+from swarmrt.run.recorder import Recorder
+from swarmrt.run.report import assemble, gaps, judge
+from swarmrt.run.runlog import METRICS_JSON, write_run_folder
+from swarmrt.runcontrol import ControlSource, trusted_control
 
 log = logging.getLogger("swarmrt.run.supervisor")  # not __name__: it runs as __main__
+ALIVE_EVERY_S = 0.005  # liveliness is looked at this often (wall; a drain of its ring, cheap)
 
 
 class Supervisor:
@@ -34,156 +61,291 @@ class Supervisor:
         self.cfg, self.bus, self.out = cfg, bus, Path(out_dir)
         self.scenario = cfg.build_scenario()
         self.M, self.K = self.scenario.n_uav, cfg.steps
-        self.pos = np.full((self.K + 1, self.M, 3), np.nan)
-        self.t = np.full(self.K + 1, np.nan)
         self.reports: dict[int, AgentReport] = {}
         self.statuses: dict[int, AgentStatus] = {}
-        self.sim_pid: int | None = None
+        self.sim_report: dict[int, SimReport] = {}  # the sim's final report, by part
+        self.ctrl = ControlSource.from_env()
+        self.previous = self._previous_metrics()
+        if self.ctrl.pid is None and self.previous:  # a restarted supervisor: the sim did not restart
+            sim = [p for p in self.previous.get("processes", []) if p.get("role") == "sim"]
+            self.ctrl.pid = sim[0]["pid"] if sim else None
+        self.rec = Recorder(cfg, self.out, self.scenario)
+        if not (self.out / "config.yaml").exists():  # started by hand: what `swarmrt report` rebuilds from
+            atomic_write_text(self.out / "config.yaml", dump_config(cfg))
+        self.sim_pid: int | None = self.ctrl.pid
+        self.alive: set[int] = set()  # UAVs whose agent's liveliness token is up
+        self.events: list[dict] = []  # liveliness changes: who, event (up/gone/back), t_s
+        self.sim_alive = False
+        self._tokens: set[str] = set()  # the live tokens' keys last looked at
+        self.decode_errors = 0
+        self.wall0 = time.monotonic()
+        self.done_at: float | None = None
+        self.done_k = -1  # the tick the sim's 'done' named (K: it ran to the end; less: it was stopped)
+        self.wall_s: float | None = None
+
+    # compatibility with callers that set the arrays directly (tests)
+    @property
+    def pos(self) -> np.ndarray:
+        return self.rec.pos
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.rec.t
+
+    def _previous_metrics(self) -> dict:
+        try:
+            m = json.loads((self.out / METRICS_JSON).read_text())
+        except (OSError, ValueError):
+            return {}
+        return m if isinstance(m, dict) else {}
 
     def run(self, stop=None) -> int:
-        bus, sw = self.bus, self.cfg.swarm
+        bus, sw, sc = self.bus, self.cfg.swarm, self.cfg.supervisor
         states = bus.subscribe(keys.all_states(sw), DroneState, capacity=64 * self.M)
         status = bus.subscribe(keys.all_statuses(sw), AgentStatus, capacity=16 * self.M)
         reports = bus.subscribe(keys.all_reports(sw), AgentReport, capacity=2 * self.M)
         control = bus.subscribe(keys.control(sw), RunControl, capacity=8)
+        sim_report = bus.subscribe(keys.sim_report(sw), SimReport, capacity=256)
         metrics_pub = bus.publisher(keys.metrics(sw))
-        subs = [states, status, reports, control]
+        tokens = bus.liveliness(keys.all_alive(sw))
+        subs = [states, status, reports, control, sim_report]
         token = bus.declare_token(keys.alive(sw, "supervisor", "supervisor"))
         ready = bus.declare_token(keys.alive(sw, "ready", "supervisor"))
-        d_ref = self.scenario.reference.d_ref()
-        live = LiveMetrics(d_ref, skip=int(round(1.0 / self.cfg.nmpc.dt)))
-        wall0, next_print, next_k, done_at, wall_s = time.monotonic(), 0.0, 0, None, None
+        live = self.rec.live
+        now = time.monotonic()
+        next_print = next_alive = 0.0
+        next_flush, next_ckpt = now + sc.flush_every_s, now  # a first checkpoint at once: status running
+        sim_flush = sim_ckpt = 0.0  # sim time [s] of the last flush / checkpoint (lockstep outruns the wall)
+        sim_gone_at: float | None = None
         log.info(
-            "start-up: swarm=%s n_uav=%d ticks=%d out=%s pid=%d; ready, waiting for the sim",
-            sw,
-            self.M,
-            self.K,
-            self.out,
-            os.getpid(),
-        )
+            "start-up: swarm=%s n_uav=%d ticks=%d out=%s pid=%d%s; ready, waiting for the sim",
+            sw, self.M, self.K, self.out, os.getpid(),
+            f" (resumed after {self.rec.resumed} recorded ticks)" if self.rec.resumed else "",
+        )  # fmt: skip
         while not (stop is not None and stop.requested):
             for _, s, _ in states.drain():
-                if 0 <= s.k <= self.K and 0 <= s.uav < self.M:
-                    self.pos[s.k, s.uav], self.t[s.k] = s.pos, s.t
-            while next_k <= self.K and np.all(np.isfinite(self.pos[next_k])):
-                tk = self.t[next_k]
-                live.update(tk, self.pos[next_k], self._ref(np.array([tk]))[0])
-                logs.set_sim_time(float(tk))
-                next_k += 1
+                self.rec.add(s.k, s.uav, s.t, s.pos)
+            if self.rec.advance():
+                logs.set_sim_time(live.t)
             for _, st, _ in status.drain():
                 self.statuses[st.uav] = st
             for _, r, _ in reports.drain():
-                self.reports[r.uav] = r
+                if 0 <= r.uav < self.M:
+                    self.reports[r.uav] = r
             for _, c, _ in control.drain():
-                self.sim_pid = c.pid
-                if c.event == "start":
-                    wall0 = time.monotonic()  # wall time counts from tick 0, not from process start-up
-                    log.info("sim (pid %d) started the run", c.pid)
-                if c.event == "done":
-                    done_at = time.monotonic()
-                    wall_s = done_at - wall0
-                    log.info(
-                        "sim done at tick %d; waiting up to %g s for %d final reports",
-                        c.k,
-                        self.cfg.supervisor.final_timeout_s,
-                        self.M - len(self.reports),
-                    )
+                self._control(c)
+            for _, sr, _ in sim_report.drain():
+                self.sim_report[sr.part] = sr
             now = time.monotonic()
+            if now >= next_alive:
+                next_alive = now + ALIVE_EVERY_S
+                up = tokens.alive()
+                if up != self._tokens:
+                    self._tokens = up
+                    self._liveliness(up)
+                if self.sim_alive or self.done_at is not None:
+                    sim_gone_at = None
+                elif sim_gone_at is None and any(e["who"] == "sim" for e in self.events):
+                    sim_gone_at = now
+            t_sim = live.t if live.ticks else 0.0
+            if now >= next_flush or t_sim - sim_flush >= sc.flush_every_s:
+                sync = now >= next_flush  # fsync on the wall-clock cadence only
+                next_flush, sim_flush = (now + sc.flush_every_s if sync else next_flush), t_sim
+                self.rec.flush(sync)
+            if now >= next_ckpt or t_sim - sim_ckpt >= sc.checkpoint_every_s:
+                next_ckpt, sim_ckpt = now + sc.checkpoint_every_s, t_sim
+                self.decode_errors = sum(s.decode_errors for s in subs)
+                self._checkpoint("running")
             if now >= next_print and live.ticks:
-                next_print = now + self.cfg.supervisor.print_every_s
+                next_print = now + sc.print_every_s
                 print(f"[supervisor] {live.status_line()}{self._agents_line()}", flush=True)
-                snap = live.snapshot()
-                if all(np.isfinite([snap["formation_err_now"], snap["tracking_err_now"], snap["min_sep"]])):
-                    metrics_pub.put(
-                        FormationMetrics(
-                            header=Header(src="supervisor", seq=live.ticks, stamp=float(snap["t"])),
-                            t=float(snap["t"]),
-                            formation_err_m=float(snap["formation_err_now"]),
-                            tracking_err_m=float(snap["tracking_err_now"]),
-                            min_separation_m=float(snap["min_sep"]),
-                        )
-                    )
-            if done_at is not None and (
-                len(self.reports) == self.M or now - done_at > self.cfg.supervisor.final_timeout_s
+                self._publish(metrics_pub)
+            if self.done_at is not None and (
+                len(self.reports) == self.M or now - self.done_at > sc.final_timeout_s
             ):
                 break
-            time.sleep(0.002 if done_at is None else 0.01)
+            if sim_gone_at is not None and now - sim_gone_at > sc.final_timeout_s:
+                log.error(
+                    "the sim is gone (no liveliness for %g s) and never announced the end", sc.final_timeout_s
+                )
+                break
+            time.sleep(0.002 if self.done_at is None else 0.01)
         if stop is not None and stop.requested:
             log.warning("stop requested (signal): writing what arrived so far")
+        if stop is not None and hasattr(stop, "disarm"):
+            stop.disarm()  # the loop has ended: finish writing, however long the plots take
         for _, s, _ in states.drain():
-            if 0 <= s.k <= self.K and 0 <= s.uav < self.M:
-                self.pos[s.k, s.uav], self.t[s.k] = s.pos, s.t
-        decode = sum(s.decode_errors for s in subs)
-        self._write(decode, wall_s if wall_s is not None else time.monotonic() - wall0)
+            self.rec.add(s.k, s.uav, s.t, s.pos)
+        self.rec.advance(final=True)
+        for _, sr, _ in sim_report.drain():
+            self.sim_report[sr.part] = sr
+        self.decode_errors = sum(s.decode_errors for s in subs)
+        rc = self._write(self.decode_errors, self._wall())
         ready.undeclare()
         token.undeclare()
-        missing = sorted(set(range(self.M)) - set(self.reports))
-        if missing:
-            log.warning("no final report from UAV(s) %s", missing)
-        if done_at is None:
-            log.warning("the sim never announced the end of the run")
-        rc = 0 if not missing and done_at is not None else 4
+        tokens.close()
         log.info("shutting down (exit %d)", rc)
         return rc
 
+    def _control(self, c: RunControl) -> None:
+        if not trusted_control(c, self.ctrl):
+            return
+        self.sim_pid = self.ctrl.pid
+        if c.event == "start":
+            self.wall0 = time.monotonic()  # wall time counts from tick 0, not from process start-up
+            log.info("sim (pid %d) started the run", c.pid)
+        elif c.event == "done" and self.done_at is None:
+            self.done_at, self.done_k = time.monotonic(), c.k
+            self.wall_s = self.done_at - self.wall0
+            log.info(
+                "sim done at tick %d; waiting up to %g s for %d final reports",
+                c.k, self.cfg.supervisor.final_timeout_s, self.M - len(self.reports),
+            )  # fmt: skip
+
+    def _liveliness(self, keys_up: set[str]) -> None:
+        """Update the agents (and the sim) that are up from the live tokens; log and record changes."""
+        up, sim = set(), False
+        for key in keys_up:
+            try:
+                role, ident = keys.parse_alive(key)
+            except ValueError:
+                continue
+            if (
+                role == "agent"
+                and ident.startswith("uav")
+                and ident[3:].isdigit()
+                and int(ident[3:]) < self.M
+            ):
+                up.add(int(ident[3:]))
+            sim |= role == "sim" and ident == "sim"
+        ended = self.done_at is not None
+        for uav in sorted(up ^ self.alive):
+            seen = any(e["who"] == f"uav{uav}" for e in self.events)
+            event = ("back" if seen else "up") if uav in up else "gone"
+            self.events.append({"who": f"uav{uav}", "event": event, "t_s": self._t_now()})
+            n = len(up)
+            if event == "gone" and not ended:
+                log.warning(
+                    "uav%d is gone (its liveliness token vanished); agents alive %d/%d", uav, n, self.M
+                )
+            elif event == "back":
+                log.warning("uav%d is back; agents alive %d/%d", uav, n, self.M)
+            else:
+                log.debug("uav%d %s; agents alive %d/%d", uav, event, n, self.M)
+        if sim != self.sim_alive:
+            seen = any(e["who"] == "sim" for e in self.events)
+            event = ("back" if seen else "up") if sim else "gone"
+            self.events.append({"who": "sim", "event": event, "t_s": self._t_now()})
+            if event != "up" and not ended:
+                log.warning("the sim is %s (liveliness)", event)
+        self.alive, self.sim_alive = up, sim
+
+    def _t_now(self) -> float | None:
+        t = self.rec.live.t
+        return float(t) if np.isfinite(t) else None
+
     def _agents_line(self) -> str:
-        """Link loss, deadline misses, decode errors and stale neighbours from the latest heartbeats."""
+        """Agents alive (liveliness), then link loss, deadline misses, decode errors and stale neighbours
+        from the latest heartbeats."""
+        line = f" | agents alive {len(self.alive)}/{self.M}"
         st = self.statuses.values()
         if not st:
-            return ""
+            return line
         recv = sum(s.plans_received for s in st)
         drop = sum(s.plans_dropped_injected for s in st)
         return (
-            f" | plans dropped {drop}/{recv} ({100.0 * drop / max(recv, 1):.0f}%)"
+            f"{line} | plans dropped {drop}/{recv} ({100.0 * drop / max(recv, 1):.0f}%)"
             f" dl-miss {sum(s.deadline_misses for s in st)} decode-err {sum(s.decode_errors for s in st)}"
-            f" stale {sum(s.neighbours_stale for s in st)} agents {len(st)}/{self.M}"
+            f" stale {sum(s.neighbours_stale for s in st)}"
         )
+
+    def _publish(self, pub) -> None:
+        snap = self.rec.live.snapshot()
+        if all(np.isfinite([snap["formation_err_now"], snap["tracking_err_now"], snap["min_sep"]])):
+            pub.put(
+                FormationMetrics(
+                    header=Header(src="supervisor", seq=self.rec.live.ticks, stamp=float(snap["t"])),
+                    t=float(snap["t"]),
+                    formation_err_m=float(snap["formation_err_now"]),
+                    tracking_err_m=float(snap["tracking_err_now"]),
+                    min_separation_m=float(snap["min_sep"]),
+                )
+            )
 
     def _ref(self, times: np.ndarray) -> np.ndarray:
         """Reference positions (K, M, 3) at ``times``."""
-        return self.scenario.reference.ref_all(times)[0]
+        return self.rec.ref(times)
 
-    def _write(self, decode_errors: int, wall_s: float) -> None:
-        ok = np.all(np.isfinite(self.pos), axis=(1, 2))
-        t, pos = self.t[ok], self.pos[ok]
-        ref = self._ref(t)
-        d_ref = self.scenario.reference.d_ref()
-        form = formation_metrics(t, pos, ref, d_ref, self.cfg.nmpc.dt)
+    def _wall(self) -> float:
+        return self.wall_s if self.wall_s is not None else time.monotonic() - self.wall0
+
+    def _status(self) -> str:
+        return "complete" if self.done_at is not None and self.done_k >= self.K else "aborted"
+
+    def _metrics(self, status: str, decode_errors: int, wall_s: float) -> dict:
+        """metrics.json as of now (``status`` running, complete or aborted), with its verdict."""
+        form = self.rec.form_metrics()
+        n_ok = int(self.rec.complete.sum())
         procs = [{"role": "supervisor", "id": "supervisor", "pid": os.getpid()}]
         if self.sim_pid is not None:
             procs.append({"role": "sim", "id": "sim", "pid": self.sim_pid})
         procs += [{"role": "agent", "id": uav, "pid": r.pid} for uav, r in sorted(self.reports.items())]
-        metrics = assemble(
+        restarts = int(self.previous.get("supervisor_restarts", 0)) + 1 if self.previous else 0
+        m = assemble(
             form,
             self.cfg.nmpc.d_min,
             self.reports,
             procs,
-            float(ok.sum()) * self.cfg.nmpc.dt,
+            n_ok * self.cfg.nmpc.dt,
             wall_s,
             decode_errors,
-            extra={"ticks_recorded": int(ok.sum()), "clock": self.cfg.clock},
+            sim_report=[self.sim_report[p] for p in sorted(self.sim_report)] or None,
+            extra={
+                "ticks_recorded": n_ok,
+                "ticks_expected": self.K,
+                "ticks_partial": self.rec.partial_ticks,
+                "clock": self.cfg.clock,
+                "status": status,
+                "agents_alive": len(self.alive),
+                "liveliness_events": list(self.events),
+                "control_rejected": self.ctrl.rejected,
+                "control_rejected_reasons": list(self.ctrl.reasons),
+                "supervisor_restarts": restarts,
+            },
         )
+        return judge(m, self.cfg)
+
+    def _checkpoint(self, status: str) -> dict:
+        m = self._metrics(status, self.decode_errors, self._wall())
+        atomic_write_json(self.out / METRICS_JSON, m)
+        return m
+
+    def _write(self, decode_errors: int, wall_s: float) -> int:
+        """Final metrics.json (verdict included), the last rows of ticks.csv and the plots; returns the
+        exit code (4: incomplete)."""
+        self.rec.close()
+        metrics = self._metrics(self._status(), decode_errors, wall_s)
+        t, pos, ref = self.rec.arrays()
         write_run_folder(
             self.out,
             t=t,
             pos=pos,
             ref=ref,
             pairs=None,
-            d_ref=d_ref,
+            d_ref=self.rec.d_ref,
             metrics=metrics,
             d_min=self.cfg.nmpc.d_min,
-            plots=bool(ok.any()),
+            plots=bool(t.size),
+            ticks=False,
         )
-        if not ok.any():
+        missing = gaps(metrics, n_uav=self.M, expected_ticks=self.K)
+        log.log(
+            logging.WARNING if metrics["verdict"] != "ok" else logging.INFO,
+            "wrote %s/metrics.json: verdict %s (%s)", self.out, metrics["verdict"], metrics["verdict_reason"],
+        )  # fmt: skip
+        if not t.size:
             log.warning("no complete tick was received; wrote %s/metrics.json without plots", self.out)
-            return
-        log.info(
-            "wrote %s/metrics.json: formation RMSE %.4f m, tracking RMSE %.4f m, min separation %.3f m",
-            self.out,
-            form["formation_rmse_m"],
-            form["tracking_rmse_m"],
-            form["min_separation_m"],
-        )
+        return 4 if missing else 0
 
 
 def main(pa: ProcessArgs, out: Path) -> int:
@@ -198,6 +360,6 @@ if __name__ == "__main__":
         prog="python -m swarmrt.run.supervisor", description="swarmrt supervisor"
     )
     add_common(parser)
-    parser.add_argument("--out", type=Path, required=True, help="run folder to write")
+    parser.add_argument("--out", type=Path, required=True, help="run folder to write (resumed if it has one)")
     ns = parser.parse_args()
     sys.exit(main(resolve(ns, role="supervisor"), ns.out))

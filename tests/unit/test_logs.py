@@ -192,21 +192,31 @@ def test_swarmrt_run_log_level_reaches_the_launcher(tmp_path, monkeypatch, argv,
 
 def test_sim_logs_hold_and_failsafe_transitions_not_ticks(caplog, failsafe_sim):
     sim, push = failsafe_sim
-    every = {i: push for i in range(sim.n_uav)}
-    others = {i: push for i in range(1, sim.n_uav)}
+
+    def every():
+        return {i: push(sim.k, i) for i in range(sim.n_uav)}
+
+    def others():
+        return {i: push(sim.k, i) for i in range(1, sim.n_uav)}
+
     with caplog.at_level(logging.DEBUG, logger="sim"):
-        sim.step(every)
-        sim.step(others)  # tick 1: held
-        sim.step(every)  # back
+        sim.step(every())
+        sim.step(others())  # tick 1: held
+        sim.step(every())  # back
         for _ in range(20):  # held, then the failsafe for 18 ticks
-            sim.step(others)
+            sim.step(others())
         for _ in range(5):
-            sim.step(every)  # released once
+            sim.step(every())  # released once
     msgs = [(r.levelname, r.getMessage()) for r in caplog.records if r.name == "sim.core"]
-    assert msgs == [
+    assert len(msgs) == 5 and msgs[:3] == [
         ("INFO", "uav0: no command for tick 1, holding its last"),
         ("INFO", "uav0: commands back at tick 2 after 1 held ticks"),
         ("INFO", "uav0: no command for tick 3, holding its last"),
-        ("WARNING", "uav0: no command for 3 ticks (0.15 s): hover failsafe engaged"),
-        ("INFO", "uav0: commands back at tick 23 after 20 missing ticks: failsafe released"),
     ]
+    (lv3, m3), (lv4, m4) = msgs[3:]
+    assert lv3 == "WARNING" and m3.startswith(
+        "uav0: no command for 3 ticks (0.15 s): position-hold failsafe engaged"
+    )
+    assert lv4 == "INFO" and m4.startswith(
+        "uav0: commands back at tick 23 after 20 missing ticks: failsafe released"
+    )

@@ -28,9 +28,12 @@ from bus_schemas import (
     RunControl,
     Sequencer,
     SimClock,
+    SimReport,
+    SimUavReport,
     pack,
     unpack,
 )
+from bus_schemas.messages import SIM_REPORT_PART_UAVS
 
 H = Header(src="uav1", seq=7, stamp=12.5)
 
@@ -62,6 +65,40 @@ SAMPLES: list[Message] = [
     EStop(header=H, reason="operator"),
     SimClock(header=H, k=10, t=0.2),
     RunControl(header=H, event="done", k=500, t=10.0, pid=1234),
+    SimReport(
+        header=H,
+        pid=77,
+        ticks=600,
+        part=0,
+        parts=1,
+        uavs=[
+            SimUavReport(
+                uav=0,
+                failsafe_entries=0,
+                failsafe_releases=0,
+                failsafe_time_s=0.0,
+                failsafe_worst_drift_m=0.0,
+                held=0,
+                clamped=0,
+                rejected=0,
+            ),
+            SimUavReport(
+                uav=2,
+                failsafe_entries=1,
+                failsafe_releases=0,
+                failsafe_time_s=12.5,
+                failsafe_worst_drift_m=0.21,
+                held=10,
+                clamped=1,
+                rejected=3,
+            ),
+        ],
+        held=10,
+        failsafe_ticks=250,
+        clamped=1,
+        rejected=3,
+        decode_errors=0,
+    ),  # fmt: skip
     AgentReport(
         header=H,
         uav=1,
@@ -256,3 +293,45 @@ def test_random_bytes_never_raise_anything_else() -> None:
             unpack(bytes(data), PlanBroadcast)
         except DecodeError:
             pass
+
+
+def _uav_report(uav: int, big: bool = False) -> SimUavReport:
+    n, x = (2**62, 1e300) if big else (0, 0.0)
+    return SimUavReport(
+        uav=uav, failsafe_entries=n, failsafe_releases=n, failsafe_time_s=x, failsafe_worst_drift_m=x,
+        held=n, clamped=n, rejected=n,
+    )  # fmt: skip
+
+
+def test_sim_report_parts_cover_the_uav_range_within_the_default_caps() -> None:
+    # 256 parts of 256 UAVs = 65536 = every UavId; one full part, every number at its widest, still decodes
+    # with unpack's default byte and sample caps (what every subscription uses)
+    assert SIM_REPORT_PART_UAVS * 256 == 65536
+    last = 256 * SIM_REPORT_PART_UAVS - 1
+    part = SimReport(
+        header=H, pid=2**31, ticks=2**62, part=255, parts=256,
+        uavs=[_uav_report(u, big=True) for u in range(last - SIM_REPORT_PART_UAVS + 1, last + 1)],
+        held=2**62, failsafe_ticks=2**62, clamped=2**62, rejected=2**62, decode_errors=2**62,
+    )  # fmt: skip
+    data = pack(part)
+    assert len(data) < 64 * 1024
+    assert unpack(data, SimReport) == part
+
+
+def test_sim_report_is_strict() -> None:
+    ok = dict(header=H, pid=1, ticks=1, held=0, failsafe_ticks=0, clamped=0, rejected=0, decode_errors=0)
+    with pytest.raises(ValidationError):  # part out of range
+        SimReport(**ok, part=1, parts=1, uavs=[])
+    with pytest.raises(ValidationError):  # unsorted / duplicate UAVs
+        SimReport(**ok, part=0, parts=1, uavs=[_uav_report(1), _uav_report(0)])
+    with pytest.raises(ValidationError):
+        SimReport(**ok, part=0, parts=1, uavs=[_uav_report(1), _uav_report(1)])
+    with pytest.raises(ValidationError):  # too many UAVs in one part
+        SimReport(**ok, part=0, parts=1, uavs=[_uav_report(u) for u in range(SIM_REPORT_PART_UAVS + 1)])
+    with pytest.raises(ValidationError):  # UAV ids are UavIds
+        _uav_report(65536)
+    raw = _raw(next(m for m in SAMPLES if isinstance(m, SimReport)))
+    raw["uavs"][1]["failsafe_worst_drift_m"] = float("inf")
+    assert _reason(msgpack.packb(raw), SimReport) == "nonfinite"
+    raw["uavs"][1]["failsafe_worst_drift_m"], raw["uavs"][1]["clamped"] = 0.1, -1
+    assert _reason(msgpack.packb(raw), SimReport) == "schema"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from swarmrt.metrics import run_metrics
-from swarmrt.run.runlog import read_ticks_csv, write_run_folder, write_ticks_csv
+from swarmrt.run.runlog import TicksAppender, read_ticks_csv, write_run_folder, write_ticks_csv
 
 
 @pytest.fixture
@@ -92,3 +92,65 @@ def test_no_plots_and_bad_extra(tmp_path, run):
     with pytest.raises(ValueError):
         write_ticks_csv(tmp_path / "x.csv", t=t, pos=pos[:, :, :2], ref=ref)
     assert not (tmp_path / "x.csv").exists()
+
+
+# ---------------------------------------------------------------------------------------- the appender
+def _rows(run, n=None):
+    t, pos, ref, _ = run
+    n = t.size if n is None else n
+    return t[:n], pos[:n], ref[:n]
+
+
+def test_appender_writes_what_write_ticks_csv_writes(tmp_path, run):
+    t, pos, ref = _rows(run)
+    whole = write_ticks_csv(tmp_path / "whole.csv", t=t, pos=pos, ref=ref)
+    with TicksAppender(tmp_path / "ticks.csv", pos.shape[1]) as app:
+        assert (tmp_path / "ticks.csv").read_text().count("\n") == 1  # the header is on disk at once
+        for k in range(10):
+            app.append(t[k], pos[k], ref[k])
+        assert (tmp_path / "ticks.csv").read_text().count("\n") == 1  # buffered until the flush
+        assert app.flush() == 10 and app.rows_on_disk == 10
+        assert read_ticks_csv(tmp_path / "ticks.csv").t.size == 10  # readable between flushes
+        for k in range(10, t.size):
+            app.append(t[k], pos[k], ref[k])
+    assert (tmp_path / "ticks.csv").read_bytes() == whole.read_bytes()  # same format, byte for byte
+
+
+def test_appender_reopened_cuts_a_half_line_and_appends(tmp_path, run):
+    t, pos, ref = _rows(run)
+    path = tmp_path / "ticks.csv"
+    with TicksAppender(path, 3) as app:
+        for k in range(12):
+            app.append(t[k], pos[k], ref[k])
+    full = path.read_text()
+    path.write_text(full + full.splitlines()[5][:17])  # a writer killed inside a write
+    with pytest.raises(ValueError):
+        read_ticks_csv(path)  # the strict reader refuses it
+    part = read_ticks_csv(path, partial=True)
+    assert part.t.size == 12 and part.dropped_rows == 1
+    with TicksAppender(path, 3) as app:  # a restarted supervisor
+        assert app.rows_on_disk == 12
+        for k in range(12, t.size):
+            app.append(t[k], pos[k], ref[k])
+    back = read_ticks_csv(path)
+    np.testing.assert_array_equal(back.t, t)
+    np.testing.assert_array_equal(back.pos, pos)
+
+
+def test_appender_refuses_another_runs_file(tmp_path, run):
+    t, pos, ref = _rows(run)
+    write_ticks_csv(tmp_path / "ticks.csv", t=t, pos=pos, ref=ref, pairs=[(0, 1)])
+    with pytest.raises(ValueError, match="header"):
+        TicksAppender(tmp_path / "ticks.csv", 3)
+
+
+def test_partial_reader_drops_a_short_or_garbled_tail(tmp_path, run):
+    t, pos, ref = _rows(run)
+    p = write_ticks_csv(tmp_path / "ticks.csv", t=t, pos=pos, ref=ref)
+    lines = p.read_text().splitlines(keepends=True)
+    p.write_text("".join(lines[:8]) + "1.0,2.0\n")  # a complete line with too few fields
+    assert read_ticks_csv(p, partial=True).t.size == 7
+    p.write_text("".join(lines[:8]) + lines[8].replace("0", "x", 1))
+    assert read_ticks_csv(p, partial=True).t.size == 7
+    p.write_text(lines[0])  # header only
+    assert read_ticks_csv(p, partial=True).t.size == 0
