@@ -196,7 +196,7 @@ class PlanInbox:
                     self.history[j].append((m.t0, m.pos[0]))
             if newest is not None:
                 if j not in self.plans:
-                    log.info("uav%d: first plan of neighbour %d at t=%.2f s", self.me, j, t)
+                    log.debug("uav%d: first plan of neighbour %d at t=%.2f s", self.me, j, t)
                 pos = np.array(newest.pos, dtype=np.float64)
                 self.plans[j] = Trajectory4D.uniform(newest.t0, newest.dt, pos, np.array(newest.vel))
 
