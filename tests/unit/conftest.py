@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 
@@ -23,3 +25,24 @@ def failsafe_sim():
         )  # fmt: skip
 
     return Simulator(cfg), push
+
+
+def _hypothesis_profile() -> None:
+    """One hypothesis profile for every fuzz test: derandomised in CI (reproducible), random with
+    ``SWARMRT_FUZZ=N`` (N examples per test), no deadline (a 2-core CI box), no example database."""
+    try:
+        from hypothesis import HealthCheck, settings
+    except ImportError:
+        return
+    random_run = bool(int(os.environ.get("SWARMRT_FUZZ", "0")))
+    settings.register_profile(
+        "swarmrt",
+        derandomize=not random_run,
+        deadline=None,
+        database=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+    )
+    settings.load_profile("swarmrt")
+
+
+_hypothesis_profile()

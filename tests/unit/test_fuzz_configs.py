@@ -22,21 +22,16 @@ from pathlib import Path
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel, ValidationError
 
 from swarmrt.config import ConfigError, RunConfig, dump_config, load_config
 from swarmrt.config.learned import ModelConfig
 
-_N = int(os.environ.get("SWARMRT_FUZZ", "0"))
 FUZZ = settings(
-    max_examples=_N or 60,
-    derandomize=not _N,
-    deadline=None,
-    database=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-)
+    max_examples=int(os.environ.get("SWARMRT_FUZZ", "0")) or 60
+)  # the rest: the "swarmrt" profile
 
 
 def _models_in(tp) -> list[type[BaseModel]]:

@@ -20,19 +20,14 @@ from pathlib import Path
 
 import msgpack
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from bus_schemas import ALL_MESSAGES, MAX_ARRAY_SAMPLES, SCHEMA_VERSION, DecodeError, Message, pack, unpack
 
-_N = int(os.environ.get("SWARMRT_FUZZ", "0"))
 FUZZ = settings(
-    max_examples=_N or 40,
-    derandomize=not _N,
-    deadline=None,
-    database=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-)
+    max_examples=int(os.environ.get("SWARMRT_FUZZ", "0")) or 40
+)  # the rest: the "swarmrt" profile
 
 
 def _samples() -> dict[type[Message], list[Message]]:
