@@ -54,6 +54,7 @@ class AgentProcess:
         self.agent = DroneAgent(uav, cfg)
         self.swarm = cfg.swarm
         self.vehicle = vehicle if vehicle is not None else SimBusVehicle(bus, cfg.swarm, uav)
+        self._tokens = {j: keys.alive(cfg.swarm, "agent", f"uav{j}") for j in self.agent.neighbours}
         self._seen_up: set[int] = set()  # neighbours whose liveliness token was seen
         self._gone_logged: frozenset[int] = frozenset()
         a = self.agent
@@ -79,7 +80,7 @@ class AgentProcess:
         report_pub = bus.publisher(keys.report(sw, me), block=True)
         token = bus.declare_token(keys.alive(sw, "agent", f"uav{me}"))
         live = bus.liveliness(keys.all_alive(sw, "agent"))
-        want = {keys.alive(sw, "agent", f"uav{j}") for j in a.neighbours}
+        want = set(self._tokens.values())
         deadline = time.monotonic() + self.cfg.sim.startup_timeout_s
         while not want <= live.alive() and time.monotonic() < deadline:
             time.sleep(0.005)  # neighbours' subscriptions are declared before their tokens
@@ -138,10 +139,14 @@ class AgentProcess:
             for _, p, _ in sub.drain():
                 self.agent.inbox.put(p)
 
+    def _up(self, live) -> set[int]:
+        """Neighbours whose agent's liveliness token is declared now."""
+        alive = live.alive()
+        return {j for j, key in self._tokens.items() if key in alive}
+
     def _gone(self, live) -> frozenset[int]:
         """Neighbours whose agent was alive and whose liveliness token has vanished (their vehicles hold)."""
-        alive = live.alive()
-        up = {j for j in self.agent.neighbours if keys.alive(self.swarm, "agent", f"uav{j}") in alive}
+        up = self._up(live)
         self._seen_up |= up
         gone = frozenset(self._seen_up - up)
         if gone != self._gone_logged:
@@ -157,13 +162,11 @@ class AgentProcess:
     def _wait_plans(self, plan_subs, seq: int, live) -> None:
         deadline = time.monotonic() + self.cfg.agent.plan_wait_s
         inbox = self.agent.inbox
-        names = {j: keys.alive(self.swarm, "agent", f"uav{j}") for j in inbox.neighbours}
         arrived, next_live = self._plan_arrived, 0.0
         while True:
             now = time.monotonic()
             if now >= next_live:  # liveliness changes rarely: look every ~10 ms
-                alive = live.alive()
-                among = {j for j, key in names.items() if key in alive}
+                among = self._up(live)
                 next_live = now + LIVELINESS_EVERY_S
             if inbox.has_plans_upto(seq, among) or now > deadline:
                 return

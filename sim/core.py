@@ -30,11 +30,10 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Collection
-from dataclasses import dataclass
 
 import numpy as np
 
-from bus_schemas import Command, DroneState, Header
+from bus_schemas import Command, DroneState, Header, SimUavReport
 from sim.failsafe import PositionHold
 from sim.limits import VehicleLimits, clamp_force
 from sim.world import World
@@ -42,20 +41,6 @@ from swarmrt.config import RunConfig
 from swarmrt.dynamics import PointMassParams
 
 log = logging.getLogger(__name__)
-
-
-@dataclass(frozen=True)
-class UavSimStats:
-    """One UAV's counters over a run (see :meth:`Simulator.report`)."""
-
-    uav: int
-    failsafe_entries: int
-    failsafe_releases: int
-    failsafe_time_s: float  # [s] sim time flown in failsafe
-    failsafe_worst_drift_m: float  # [m] largest distance from the hold point while in failsafe (0: never)
-    held: int  # ticks flown on a held (not fresh) command, outside the failsafe
-    clamped: int  # fresh commands changed by the vehicle limits
-    rejected: int  # commands refused (future tick, non-finite, wrong UAV)
 
 
 class Simulator:
@@ -86,11 +71,7 @@ class Simulator:
         self._cmd = self.u.copy()  # last usable command, clamped (M, 3) [N]
         self._cmd_k = np.full(M, -1, dtype=np.int64)  # its tick (-1: none yet, the start-up hover)
         self._failsafe_after = int(np.ceil(cfg.sim.failsafe_after_s / self.dt - 1e-9))
-        self.held = 0  # UAV-ticks flown on a held command (totals; per UAV below)
-        self.failsafe_ticks = 0  # UAV-ticks flown in the position-hold failsafe
-        self.clamped = 0
-        self.rejected = 0  # all refused commands, those of unknown UAVs (rejected_unknown) included
-        self.rejected_unknown = 0
+        self.rejected_unknown = 0  # refused commands for no valid UAV index (not in any UAV's count)
         self._held = np.zeros(M, dtype=np.int64)
         self._clamped = np.zeros(M, dtype=np.int64)
         self._rejected = np.zeros(M, dtype=np.int64)
@@ -116,6 +97,26 @@ class Simulator:
     @property
     def t(self) -> float:
         return self.world.t
+
+    # swarm totals, from the per-UAV counters
+    @property
+    def held(self) -> int:
+        """UAV-ticks flown on a held command."""
+        return int(self._held.sum())
+
+    @property
+    def failsafe_ticks(self) -> int:
+        """UAV-ticks flown in the position-hold failsafe."""
+        return int(self._fs_ticks.sum())
+
+    @property
+    def clamped(self) -> int:
+        return int(self._clamped.sum())
+
+    @property
+    def rejected(self) -> int:
+        """Every refused command, those of unknown UAVs (``rejected_unknown``) included."""
+        return int(self._rejected.sum()) + self.rejected_unknown
 
     @property
     def in_failsafe(self) -> np.ndarray:
@@ -144,7 +145,6 @@ class Simulator:
 
     def reject(self, uav: int | None, why: str) -> None:
         """Count a refused command of ``uav`` (None: no valid UAV index); the first per UAV is logged."""
-        self.rejected += 1
         if uav is None or not 0 <= uav < self.n_uav:
             self.rejected_unknown += 1
             if self.rejected_unknown == 1:
@@ -203,14 +203,12 @@ class Simulator:
                     self._engage(i, age, x[i, :3], gone=age <= thr)
                 self.u[i] = self.hold.force(i, x[i, :3], x[i, 3:6])
                 self._fs_ticks[i] += 1
-                self.failsafe_ticks += 1
                 continue
             elif fresh and missed:
                 self._log_back(i, missed)
             elif not fresh:
                 if missed == 0:
                     self._log_hold(i)
-                self.held += 1
                 self._held[i] += 1
             self.u[i] = self._cmd[i]
         self.world.step(self.u)
@@ -227,7 +225,6 @@ class Simulator:
         for i, f, a in zip(np.flatnonzero(new), raw[new], u, strict=True):
             if np.array_equal(a, f):
                 continue
-            self.clamped += 1
             self._clamped[i] += 1
             if self._clamped[i] == 1:
                 log.warning(
@@ -241,10 +238,10 @@ class Simulator:
                     _fmt(a),
                 )
 
-    def report(self) -> list[UavSimStats]:
+    def report(self) -> list[SimUavReport]:
         """Every UAV's counters so far (a failsafe still engaged counts up to now)."""
         return [
-            UavSimStats(
+            SimUavReport(
                 uav=i,
                 failsafe_entries=int(self._fs_entries[i]),
                 failsafe_releases=int(self._fs_releases[i]),

@@ -19,7 +19,7 @@ import logging
 import os
 import time
 
-from bus_schemas import Command, Header, RunControl, SimClock, SimReport, SimUavReport, keys
+from bus_schemas import Command, Header, RunControl, SimClock, SimReport, keys
 from bus_schemas.messages import SIM_REPORT_PART_UAVS
 from sim.core import Simulator
 from swarmrt import logs
@@ -173,19 +173,7 @@ def _uavs(tokens: set[str], n_uav: int) -> set[int]:
 
 def sim_reports(sim: Simulator, pid: int, decode_errors: int = 0) -> list[SimReport]:
     """``sim``'s counters as :class:`SimReport` parts of at most ``SIM_REPORT_PART_UAVS`` UAVs each."""
-    uavs = [
-        SimUavReport(
-            uav=s.uav,
-            failsafe_entries=s.failsafe_entries,
-            failsafe_releases=s.failsafe_releases,
-            failsafe_time_s=s.failsafe_time_s,
-            failsafe_worst_drift_m=s.failsafe_worst_drift_m,
-            held=s.held,
-            clamped=s.clamped,
-            rejected=s.rejected,
-        )
-        for s in sim.report()
-    ]
+    uavs = sim.report()
     chunks = [uavs[i : i + SIM_REPORT_PART_UAVS] for i in range(0, len(uavs), SIM_REPORT_PART_UAVS)] or [[]]
     return [
         SimReport(

@@ -142,7 +142,6 @@ class TicksAppender:
         self.path, self.m = Path(path), int(m)
         self.pairs = all_pairs(self.m) if pairs is None else [(int(i), int(j)) for i, j in pairs]
         self.header = ticks_header(self.m, self.pairs)
-        self._idx = np.asarray(self.pairs, dtype=int).reshape(-1, 2)
         self._buf: list[str] = []
         self.rows_on_disk = self._prepare()
         self.rows = self.rows_on_disk
@@ -173,10 +172,11 @@ class TicksAppender:
 
     def append(self, t: float, pos: np.ndarray, ref: np.ndarray) -> None:
         """Buffer one tick's row (written by the next :meth:`flush`)."""
-        pos = np.asarray(pos, dtype=float).reshape(self.m, 3)
-        ref = np.asarray(ref, dtype=float).reshape(self.m, 3)
-        err = np.linalg.norm(pos - ref, axis=-1)
-        dist = np.linalg.norm(pos[self._idx[:, 0]] - pos[self._idx[:, 1]], axis=-1) if self.pairs else []
+        pos = np.asarray(pos, dtype=float).reshape(1, self.m, 3)
+        ref = np.asarray(ref, dtype=float).reshape(1, self.m, 3)
+        err = tracking_errors(pos, ref)[0]  # the same functions as write_ticks_csv: the same bytes
+        dist = pair_distances(pos, self.pairs)[0][0]
+        pos, ref = pos[0], ref[0]
         vals = [float(t)]
         for i in range(self.m):
             vals += [*pos[i], *ref[i], err[i]]
