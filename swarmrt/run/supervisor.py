@@ -27,6 +27,7 @@ import json
 import logging
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -54,6 +55,7 @@ from swarmrt.runcontrol import ControlSource, trusted_control
 
 log = logging.getLogger("swarmrt.run.supervisor")  # not __name__: it runs as __main__
 ALIVE_EVERY_S = 0.005  # liveliness is looked at this often (wall; a drain of its ring, cheap)
+WAIT_S = 0.01  # the loop sleeps at most this long without a sample (liveliness, flushes and prints run then)
 
 
 class Supervisor:
@@ -101,11 +103,12 @@ class Supervisor:
 
     def run(self, stop=None) -> int:
         bus, sw, sc = self.bus, self.cfg.swarm, self.cfg.supervisor
-        states = bus.subscribe(keys.all_states(sw), DroneState, capacity=64 * self.M)
-        status = bus.subscribe(keys.all_statuses(sw), AgentStatus, capacity=16 * self.M)
-        reports = bus.subscribe(keys.all_reports(sw), AgentReport, capacity=2 * self.M)
-        control = bus.subscribe(keys.control(sw), RunControl, capacity=8)
-        sim_report = bus.subscribe(keys.sim_report(sw), SimReport, capacity=256)
+        arrived = threading.Event()  # any subscription's sample wakes the loop: no polling
+        states = bus.subscribe(keys.all_states(sw), DroneState, capacity=64 * self.M, wake=arrived)
+        status = bus.subscribe(keys.all_statuses(sw), AgentStatus, capacity=16 * self.M, wake=arrived)
+        reports = bus.subscribe(keys.all_reports(sw), AgentReport, capacity=2 * self.M, wake=arrived)
+        control = bus.subscribe(keys.control(sw), RunControl, capacity=8, wake=arrived)
+        sim_report = bus.subscribe(keys.sim_report(sw), SimReport, capacity=256, wake=arrived)
         metrics_pub = bus.publisher(keys.metrics(sw))
         tokens = bus.liveliness(keys.all_alive(sw))
         subs = [states, status, reports, control, sim_report]
@@ -123,6 +126,7 @@ class Supervisor:
             f" (resumed after {self.rec.resumed} recorded ticks)" if self.rec.resumed else "",
         )  # fmt: skip
         while not (stop is not None and stop.requested):
+            arrived.clear()  # before the drains: a sample arriving during them sets it again
             for _, s, _ in states.drain():
                 self.rec.add(s.k, s.uav, s.t, s.pos)
             if self.rec.advance():
@@ -169,7 +173,7 @@ class Supervisor:
                     "the sim is gone (no liveliness for %g s) and never announced the end", sc.final_timeout_s
                 )
                 break
-            time.sleep(0.002 if self.done_at is None else 0.01)
+            arrived.wait(WAIT_S)
         if stop is not None and stop.requested:
             log.warning("stop requested (signal): writing what arrived so far")
         if stop is not None and hasattr(stop, "disarm"):
