@@ -52,6 +52,19 @@ class Child:
     role: str
     proc: subprocess.Popen
     log: Path
+    cmd: list[str] | None = None
+    env: dict[str, str] | None = None
+    restarts: int = 0
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a child runs: the address it listens on (others connect to it there) and a command prefix that
+    puts it in place, e.g. ``("ip", "netns", "exec", "lab-b")`` (the prefix must exec the command in the same
+    process, so the parent-death check of :mod:`swarmrt.run._boot` still sees the launcher as its parent)."""
+
+    host: str = "127.0.0.1"
+    prefix: tuple[str, ...] = ()
 
 
 def free_ports(n: int) -> list[int]:
@@ -77,11 +90,22 @@ class Launcher:
     """``log_level`` is passed to every child as ``--log-level`` (default: the level of this process's
     :func:`swarmrt.logs.setup`, INFO if none)."""
 
-    def __init__(self, cfg: RunConfig, out: Path, quiet: bool = False, log_level: str | None = None) -> None:
+    def __init__(
+        self,
+        cfg: RunConfig,
+        out: Path,
+        quiet: bool = False,
+        log_level: str | None = None,
+        placement: dict[str, Placement] | None = None,
+    ) -> None:
         self.cfg, self.out, self.quiet = cfg, Path(out), quiet
         self.log_level = log_level or logs.current_level()
+        self.placement = dict(placement or {})  # child name -> Placement (default: loopback, no prefix)
         self.children: list[Child] = []
-        self.ports: dict[str, int] = {}  # child name -> its loopback listen port
+        self.ports: dict[str, int] = {}  # child name -> its listen port
+
+    def _where(self, name: str) -> Placement:
+        return self.placement.get(name, Placement())
 
     def _spawn(
         self,
@@ -90,13 +114,15 @@ class Launcher:
         module: str,
         extra: list[str],
         port: int,
-        earlier: list[int],
+        earlier: list[str],
         cfg_path: Path,
     ) -> None:
-        boot = [sys.executable, "-m", "swarmrt.run._boot", str(os.getpid()), module]
-        cmd = [*boot, "--config", str(cfg_path), "--listen", f"tcp/127.0.0.1:{port}"]
-        for p in earlier:
-            cmd += ["--connect", f"tcp/127.0.0.1:{p}"]
+        """Start child ``name`` listening on ``port`` and connecting to the children named in ``earlier``."""
+        where = self._where(name)
+        boot = [*where.prefix, sys.executable, "-m", "swarmrt.run._boot", str(os.getpid()), module]
+        cmd = [*boot, "--config", str(cfg_path), "--listen", f"tcp/{where.host}:{port}"]
+        for other in earlier:
+            cmd += ["--connect", f"tcp/{self._where(other).host}:{self.ports[other]}"]
         cmd += [*extra, "--log-level", self.log_level]
         self.ports[name] = port
         log_path = self.out / "logs" / f"{name}.log"
@@ -109,7 +135,7 @@ class Launcher:
             env.pop(SIM_PID_ENV, None)
         proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
         fh.close()
-        self.children.append(Child(name, role, proc, log_path))
+        self.children.append(Child(name, role, proc, log_path, cmd, env))
         log.debug("started %s (pid %d): %s", name, proc.pid, " ".join(cmd))
 
     def start(self) -> None:
@@ -137,17 +163,18 @@ class Launcher:
             [],
             cfg_path,
         )
+        agents = [f"agent{i}" for i in range(M)]
         for i in range(M):
             self._spawn(
-                f"agent{i}",
+                agents[i],
                 "agent",
                 "agents",
                 ["--id", str(i)],
                 ports[2 + i],
-                ports[:1] + ports[2 : 2 + i],
+                ["supervisor", *agents[:i]],
                 cfg_path,
             )
-        self._spawn("sim", "sim", "sim", [], ports[1], ports[:1] + ports[2:], cfg_path)
+        self._spawn("sim", "sim", "sim", [], ports[1], ["supervisor", *agents], cfg_path)
 
     def _echo_status(self) -> None:
         """Relays the supervisor's live status lines (from its log) to this console."""
