@@ -9,6 +9,15 @@ Python code: every subscription is a ring channel drained in this loop.
 Lockstep: before tick k the agent waits (``agent.plan_wait_s`` wall time at most) until every *live*
 neighbour's plan of tick k-1 has physically arrived, so the same plans are used whatever the scheduling;
 a silent or dead neighbour is not waited for (the controller's stale fallback takes over).
+
+Loss of the vehicle: when the vehicle's link signal goes (:meth:`Vehicle.link_up` False: the sim's liveliness
+token vanished) or no state came for ``agent.vehicle_lost_after_s`` of wall time (plus
+``sim.lockstep_timeout_s`` in lockstep, where the sim may be waiting for a slow agent), the agent logs it,
+publishes an ``AgentStatus`` with ``vehicle_lost`` at once and sends no setpoint until states flow again (a
+state that arrives while the link signal says "gone" is not answered). The vehicle's own failsafe holds it.
+
+Publications: plans drop under congestion (zenoh ``DROP``) at ``interactive_high`` priority and never block
+the tick; the status heartbeat drops too; only the final report blocks.
 """
 
 from __future__ import annotations
@@ -75,7 +84,7 @@ class AgentProcess:
         self.ctrl = ControlSource.from_env()  # whose RunControl is obeyed (the sim's)
         mode_sub = bus.subscribe(keys.mode(sw), ModeRequest, capacity=16)
         estop_sub = bus.subscribe(keys.estop(sw), EStop, capacity=4)
-        plan_pub = bus.publisher(keys.plan(sw, me), block=True)
+        plan_pub = bus.publisher(keys.plan(sw, me), priority="interactive_high")
         status_pub = bus.publisher(keys.status(sw, me))
         report_pub = bus.publisher(keys.report(sw, me), block=True)
         token = bus.declare_token(keys.alive(sw, "agent", f"uav{me}"))
@@ -93,6 +102,12 @@ class AgentProcess:
         lockstep = self.cfg.clock == "lockstep"
         subs = [ctrl_sub, mode_sub, estop_sub, *plan_subs]
         done, last = False, None
+        self._lost_since: float | None = None  # wall time the vehicle was declared lost
+        self._lost_events, self._lost_s, self._sent_lost = 0, 0.0, 0
+        lost_after = self.cfg.agent.vehicle_lost_after_s + (
+            self.cfg.sim.lockstep_timeout_s if lockstep else 0.0
+        )
+        self._last_state_wall = time.monotonic()
         while not done and not (stop is not None and stop.requested):
             for _, c, _ in ctrl_sub.drain():
                 done |= trusted_control(c, self.ctrl) and c.event == "done"
@@ -102,7 +117,7 @@ class AgentProcess:
                 if m.target is None or m.target == me:
                     a.set_mode(m.mode, *self._where(last), why="ModeRequest")
             state = veh.state(timeout_s=0.05)
-            if state is None:
+            if self._vehicle_lost(state, last, lost_after, status_pub, subs):
                 continue
             logs.set_sim_time(state.t)
             self._drain_plans(plan_subs)
@@ -112,6 +127,7 @@ class AgentProcess:
             if out.plan is not None:
                 plan_pub.put(out.plan)
             veh.send(out.setpoint)
+            self._sent_lost += self._lost_since is not None  # 0 by design: counted to show it
             last = state
             if state.k % self.cfg.agent.status_every == 0:
                 status_pub.put(self._status(state, subs))
@@ -127,6 +143,31 @@ class AgentProcess:
         veh.close()
         log.info("shut down")
         return 0
+
+    def _vehicle_lost(self, state, last, lost_after: float, status_pub, subs) -> bool:
+        """Tracks loss of the vehicle; True when this loop pass must not command (no state, or lost)."""
+        now = time.monotonic()
+        link = self.vehicle.link_up()
+        if state is not None and link is not False:
+            self._last_state_wall = now
+            if self._lost_since is not None:
+                gap = now - self._lost_since
+                self._lost_s += gap
+                self._lost_since = None
+                log.warning("vehicle back after %.2f s without it: commanding again", gap)
+            return False
+        silent = now - self._last_state_wall
+        if self._lost_since is None and (link is False or silent > lost_after):
+            self._lost_since, self._lost_events = now, self._lost_events + 1
+            why = (
+                "its link signal is gone (sim liveliness)"
+                if link is False
+                else f"no state for {silent:.2f} s"
+            )
+            log.error("vehicle lost: %s; not commanding it (its failsafe holds it)", why)
+            if last is not None:
+                status_pub.put(self._status(last, subs))
+        return True
 
     @staticmethod
     def _where(state: VehicleState | None) -> tuple[float, np.ndarray]:
@@ -194,6 +235,7 @@ class AgentProcess:
             neighbours_stale=a.stale_now,
             plans_received=sum(a.inbox.received.values()),
             plans_dropped_injected=a.inbox.dropped_injected,
+            vehicle_lost=self._lost_since is not None,
         )
 
     def _report(self, subs) -> AgentReport:
@@ -249,6 +291,12 @@ class AgentProcess:
             plans_other_epoch=a.inbox.epoch_ignored,
             plans_implausible=a.inbox.implausible,
             neighbour_restarts=sum(a.inbox.restarts.values()),
+            states_skipped=self.vehicle.stats.skipped,
+            bus_overwritten=sum(sb.overwritten for sb in subs)
+            + self.vehicle.stats.extra.get("overwritten", 0),
+            vehicle_lost_events=self._lost_events,
+            vehicle_lost_s=self._lost_s + (time.monotonic() - self._lost_since if self._lost_since else 0.0),
+            setpoints_while_lost=self._sent_lost,
         )
 
 

@@ -37,14 +37,21 @@ def command_for(sp: Setpoint, uav: int, src: str) -> Command:
     )
 
 
+STATE_RING = 8
+"""States kept for the agent; it reads only the newest, so more would only be skipped (and counted) later."""
+
+
 class SimBusVehicle:
     """UAV ``uav`` of the simulator of swarm ``swarm`` on ``bus``."""
 
     def __init__(self, bus: Bus, swarm: str, uav: int) -> None:
         self.uav, self.src = uav, f"uav{uav}"
         self.stats = VehicleStats()
-        self.sub = bus.subscribe(keys.state(swarm, uav), DroneState, capacity=256)
-        self._pub = bus.publisher(keys.cmd(swarm, uav), block=True)
+        self.sub = bus.subscribe(keys.state(swarm, uav), DroneState, capacity=STATE_RING)
+        self._pub = bus.publisher(keys.cmd(swarm, uav), priority="real_time")  # drops, never blocks
+        self._sim_key = keys.alive(swarm, "sim", "sim")
+        self._sim_live = bus.liveliness(self._sim_key, capacity=16)
+        self._sim_seen = False
         self._closed = False
 
     def state(self, timeout_s: float = 0.0) -> VehicleState | None:
@@ -53,11 +60,19 @@ class SimBusVehicle:
             one = self.sub.recv(timeout=timeout_s)
             got = [] if one is None else [one, *self.sub.drain()]
         self.stats.decode_errors = self.sub.decode_errors
+        self.stats.extra["overwritten"] = self.sub.overwritten
         if not got:
             return None
         self.stats.states += 1
         self.stats.skipped += len(got) - 1
         return vehicle_state(got[-1][1])
+
+    def link_up(self) -> bool | None:
+        """The sim's liveliness token: None until first seen, then whether it is there (a killed sim's token
+        vanishes within milliseconds, when its TCP links close)."""
+        up = self._sim_key in self._sim_live.alive()
+        self._sim_seen |= up
+        return up if self._sim_seen else None
 
     def send(self, setpoint: Setpoint) -> None:
         self._pub.put(command_for(setpoint, self.uav, self.src))
@@ -73,3 +88,4 @@ class SimBusVehicle:
         if not self._closed:
             self._closed = True
             self.sub.close()
+            self._sim_live.close()

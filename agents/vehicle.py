@@ -110,6 +110,12 @@ class Vehicle(Protocol):
         """Arm (True) or disarm (False); True once the vehicle reports it."""
         ...
 
+    def link_up(self) -> bool | None:
+        """Whether the link to the vehicle is known to be up: False as soon as its heartbeat or liveliness is
+        gone (the agent stops commanding at once), None while the vehicle gives no such signal (the agent then
+        relies on ``agent.vehicle_lost_after_s`` without a state alone)."""
+        ...
+
     def close(self) -> None:
         """Release the vehicle's resources (subscriptions, links); idempotent."""
         ...

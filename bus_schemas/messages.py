@@ -116,7 +116,9 @@ class AgentStatus(Message):
 
     ``tick_ms`` last tick's wall time [ms]; counters are cumulative since the agent started;
     ``neighbours_stale`` is the number of neighbours whose latest plan is stale right now;
-    ``plans_received`` / ``plans_dropped_injected``: neighbour plans off the bus / dropped by link emulation.
+    ``plans_received`` / ``plans_dropped_injected``: neighbour plans off the bus / dropped by link emulation;
+    ``vehicle_lost``: no vehicle state for ``agent.vehicle_lost_after_s`` (the agent is not commanding; sent at
+    once when it happens, ``k``/``t`` then the last state's).
     """
 
     uav: UavId
@@ -130,6 +132,7 @@ class AgentStatus(Message):
     neighbours_stale: Count
     plans_received: Count = 0
     plans_dropped_injected: Count = 0
+    vehicle_lost: bool = False
 
 
 class FormationMetrics(Message):
@@ -208,6 +211,10 @@ class AgentReport(Message):
     plans of a sender epoch other than the accepted one (old, forged or not yet confirmed), ``plans_implausible``
     plans from the future of the receiver's clock or whose seq ran ahead of their t0, ``neighbour_restarts``
     epoch changes of neighbours (see ``agents.inbox``).
+    Reading newest-first: ``states_skipped`` vehicle states superseded by a newer one before the agent read
+    them, ``bus_overwritten`` samples lost to a full receive ring. Loss of the vehicle (no state for
+    ``agent.vehicle_lost_after_s``): ``vehicle_lost_events`` how often, ``vehicle_lost_s`` wall time in total,
+    ``setpoints_while_lost`` setpoints sent meanwhile (0: the agent stops commanding).
     """
 
     uav: UavId
@@ -241,6 +248,11 @@ class AgentReport(Message):
     plans_other_epoch: Count = 0
     plans_implausible: Count = 0
     neighbour_restarts: Count = 0
+    states_skipped: Count = 0
+    bus_overwritten: Count = 0
+    vehicle_lost_events: Count = 0
+    vehicle_lost_s: NonNegFloat = 0.0
+    setpoints_while_lost: Count = 0
 
 
 SIM_REPORT_PART_UAVS = MAX_ARRAY_SAMPLES
@@ -274,7 +286,8 @@ class SimReport(Message):
     Split into ``parts`` messages (``part`` = 0 .. parts-1) of at most :data:`SIM_REPORT_PART_UAVS` UAVs each,
     ``uavs`` sorted by UAV and distinct within a part; the totals (UAV-ticks ``held`` and ``failsafe_ticks``,
     commands ``clamped`` and ``rejected``, ``decode_errors`` of commands that failed to decode at the sim) are
-    over the whole swarm and the same in every part.
+    over the whole swarm and the same in every part. ``commands_skipped``: realtime commands superseded by a newer
+    one of the same UAV before a tick used them; ``overwritten``: commands lost to a full receive ring.
     """
 
     pid: Count
@@ -287,6 +300,8 @@ class SimReport(Message):
     clamped: Count
     rejected: Count
     decode_errors: Count
+    commands_skipped: Count = 0
+    overwritten: Count = 0
 
     @model_validator(mode="after")
     def _consistent(self) -> SimReport:

@@ -11,6 +11,11 @@ ages it by its tick exactly as in lockstep, so a UAV whose agent stopped command
 ``sim.failsafe_after_s`` in both modes. In both, a UAV whose agent's liveliness token has gone (it was seen
 before) is passed as ``lost``: the failsafe engages at once (``sim.failsafe_on_agent_loss``).
 At the end it publishes its :class:`SimReport` (in parts of 256 UAVs), then ``RunControl(done)``, and exits.
+
+Publications: states at ``real_time`` priority and the clock at ``data_high``, both dropped under congestion
+(zenoh ``DROP``) so one congested link can never stall the tick for everyone (with ``BLOCK``, 40 % packet drop
+on one drone's link stalled every process for 3.9 s); run control and the report block (rare, must arrive).
+Realtime reads keep the newest command per UAV and count the superseded ones (``commands_skipped``).
 """
 
 from __future__ import annotations
@@ -53,6 +58,7 @@ class SimServer:
         self.sim = Simulator(cfg)
         self.swarm = cfg.swarm
         self.held = 0
+        self.skipped = 0  # realtime commands superseded before a tick used them
         self._seen: set[int] = set()  # UAVs whose agent token was ever alive
         self._live: set[int] = set()
 
@@ -70,8 +76,8 @@ class SimServer:
             os.getpid(),
         )
         token = bus.declare_token(keys.alive(self.swarm, "sim", "sim"))
-        state_pubs = [bus.publisher(keys.state(self.swarm, i), block=True) for i in range(M)]
-        clock_pub = bus.publisher(keys.clock(self.swarm), block=True)
+        state_pubs = [bus.publisher(keys.state(self.swarm, i), priority="real_time") for i in range(M)]
+        clock_pub = bus.publisher(keys.clock(self.swarm), priority="data_high")
         ctrl_pub = bus.publisher(keys.control(self.swarm), block=True)
         report_pub = bus.publisher(keys.sim_report(self.swarm), block=True)
         cmds = bus.subscribe(keys.all_cmds(self.swarm), Command, capacity=64 * M)
@@ -98,13 +104,18 @@ class SimServer:
                 got = self._collect(cmds, k, agents, cfg.sim.lockstep_timeout_s)
             else:
                 rate.sleep()
+                fresh: set[int] = set()  # UAVs whose command arrived in this tick's drain
                 for _, c, _ in cmds.drain():
                     if not 0 <= c.uav < M:
                         sim.reject(None, f"uav {c.uav} is not in this swarm of {M}")
                     elif c.k > sim.k:
                         sim.reject(c.uav, f"made for tick {c.k}, ahead of the sim at tick {sim.k}")
-                    elif c.uav not in latest or c.k > latest[c.uav].k:
+                    elif c.uav in latest and c.k <= latest[c.uav].k:
+                        self.skipped += 1  # older than the one held
+                    else:
+                        self.skipped += c.uav in fresh  # superseded within this drain, never used
                         latest[c.uav] = c  # newest by its tick; the sim ages it
+                        fresh.add(c.uav)
                 got = latest
             sim.step(got, self._lost(agents))
         logs.set_sim_time(sim.t)
@@ -119,7 +130,7 @@ class SimServer:
             sim.clamped,
             sim.rejected,
         )
-        for part in sim_reports(sim, os.getpid(), cmds.decode_errors):
+        for part in sim_reports(sim, os.getpid(), cmds.decode_errors, self.skipped, cmds.overwritten):
             report_pub.put(part)
         ctrl_pub.put(
             RunControl(
@@ -171,7 +182,9 @@ def _uavs(tokens: set[str], n_uav: int) -> set[int]:
     return out
 
 
-def sim_reports(sim: Simulator, pid: int, decode_errors: int = 0) -> list[SimReport]:
+def sim_reports(
+    sim: Simulator, pid: int, decode_errors: int = 0, skipped: int = 0, overwritten: int = 0
+) -> list[SimReport]:
     """``sim``'s counters as :class:`SimReport` parts of at most ``SIM_REPORT_PART_UAVS`` UAVs each."""
     uavs = sim.report()
     chunks = [uavs[i : i + SIM_REPORT_PART_UAVS] for i in range(0, len(uavs), SIM_REPORT_PART_UAVS)] or [[]]
@@ -188,6 +201,8 @@ def sim_reports(sim: Simulator, pid: int, decode_errors: int = 0) -> list[SimRep
             clamped=sim.clamped,
             rejected=sim.rejected,
             decode_errors=decode_errors,
+            commands_skipped=skipped,
+            overwritten=overwritten,
         )
         for n, chunk in enumerate(chunks)
     ]

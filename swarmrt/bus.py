@@ -43,6 +43,9 @@ _PRIORITY = {
 }
 
 
+_RT_QUEUES = ("real_time", "interactive_high", "data_high")
+
+
 class BusConfig(BaseModel):
     """How to open a zenoh session.
 
@@ -50,6 +53,14 @@ class BusConfig(BaseModel):
     Without ``config_file`` every field is applied. With ``config_file`` (a zenoh JSON5 file, e.g.
     ``deploy/zenoh/drone.json5``) the file is the base and only the fields given explicitly override it.
     ``lease_ms`` is the transport lease: how long until a hung peer is declared gone (zenoh default 10 s).
+
+    Real-time QoS, applied with or without a file: ``tx_batches`` transmit batches per queue for the
+    priorities the control loop uses (``real_time``, ``interactive_high``, ``data_high``; zenoh's default is 2)
+    and ``drop_wait_us``, the longest a ``DROP`` put waits for a free batch before dropping (zenoh's default
+    1000 us). Measured on the 2-core box: with the defaults, express ``DROP`` states lost 9-17 of 80 ticks at
+    the supervisor of a 3-UAV loopback run (a tick's burst of express messages outran 2 batches whenever the
+    transmit thread was not scheduled within 1 ms); with 8 batches and 5 ms none were lost. A congested link
+    still costs a put at most ``drop_wait_us``, never a stall.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -60,6 +71,8 @@ class BusConfig(BaseModel):
     multicast_scouting: bool = False
     config_file: str | None = None
     lease_ms: int | None = Field(None, gt=0)
+    tx_batches: int = Field(8, ge=1, le=64)
+    drop_wait_us: int = Field(5000, ge=0, le=1_000_000)
 
     def to_zenoh(self) -> zenoh.Config:
         """The ``zenoh.Config`` this describes."""
@@ -83,6 +96,11 @@ class BusConfig(BaseModel):
             key, value = values[name]
             if value is not None:
                 cfg.insert_json5(key, json.dumps(value))
+        for prio in _RT_QUEUES:
+            cfg.insert_json5(f"transport/link/tx/queue/size/{prio}", str(self.tx_batches))
+        cfg.insert_json5(
+            "transport/link/tx/queue/congestion_control/drop/wait_before_drop", str(self.drop_wait_us)
+        )
         return cfg
 
 

@@ -123,6 +123,14 @@ class AgentConfig(_Strict):
     deadline_ms: float | None = Field(None, gt=0, description="tick compute budget (None: control period)")
     status_every: int = Field(10, ge=1, description="publish AgentStatus every this many ticks")
     plan_wait_s: float = Field(0.5, gt=0, description="lockstep: wall time to wait for neighbours' plans")
+    vehicle_lost_after_s: float = Field(
+        0.5,
+        gt=0,
+        le=60,
+        description="wall time without a vehicle state after which the agent declares the vehicle lost and "
+        "stops commanding (lockstep adds sim.lockstep_timeout_s: the sim may be waiting for a slow agent); a "
+        "vehicle whose link signal goes (the sim's liveliness) is lost at once",
+    )
 
 
 class SupervisorConfig(_Strict):

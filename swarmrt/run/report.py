@@ -14,10 +14,13 @@ precedence, with a one-line ``verdict_reason``.
 
 ``sim`` (from the sim's final :class:`bus_schemas.SimReport`, None if it never came): totals over the swarm
 (``held`` and ``failsafe_ticks`` in UAV-ticks, ``failsafe_entries``, ``failsafe_time_s``, commands ``clamped``
-to the vehicle limits and ``rejected``, ``decode_errors`` of commands at the sim, report ``parts`` received of
-``parts_expected``) and ``sim.per_uav[i]`` = ``{failsafe: {entries, releases, time_s, worst_drift_m},
+to the vehicle limits and ``rejected``, ``decode_errors`` of commands at the sim, realtime commands
+``commands_skipped`` (superseded by a newer one before use) and ``overwritten`` (lost to a full ring), report
+``parts`` received of ``parts_expected``) and ``sim.per_uav[i]`` = ``{failsafe: {entries, releases, time_s, worst_drift_m},
 commands: {held, clamped, rejected}}`` for EVERY UAV, its agent alive or not. ``per_uav[i]`` (only UAVs whose
-agent sent its final report) carries the same ``failsafe`` and ``commands``.
+agent sent its final report) carries the same ``failsafe`` and ``commands``, and the agent's newest-first
+reading (``states_skipped``, ``bus_overwritten``) and ``vehicle_lost`` (``events``, ``time_s``, ``setpoints_sent``
+while lost).
 """
 
 from __future__ import annotations
@@ -82,6 +85,13 @@ def assemble(
             "plans_implausible": getattr(r, "plans_implausible", 0),
             "neighbour_restarts": getattr(r, "neighbour_restarts", 0),
             "decode_errors": r.decode_errors,
+            "states_skipped": getattr(r, "states_skipped", 0),
+            "bus_overwritten": getattr(r, "bus_overwritten", 0),
+            "vehicle_lost": {
+                "events": getattr(r, "vehicle_lost_events", 0),
+                "time_s": getattr(r, "vehicle_lost_s", 0.0),
+                "setpoints_sent": getattr(r, "setpoints_while_lost", 0),
+            },
             "ticks": r.ticks,
             "torch_loaded": r.torch_loaded,
             "residual": {
@@ -161,6 +171,8 @@ def sim_section(sim_report: Any) -> dict | None:
         "clamped": last.clamped,
         "rejected": last.rejected,
         "decode_errors": last.decode_errors,
+        "commands_skipped": getattr(last, "commands_skipped", 0),
+        "overwritten": getattr(last, "overwritten", 0),
         "parts": len({p.part for p in parts}),
         "parts_expected": last.parts,
         "per_uav": dict(sorted(per_uav.items(), key=lambda kv: int(kv[0]))),

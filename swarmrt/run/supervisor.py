@@ -80,6 +80,7 @@ class Supervisor:
         self.sim_alive = False
         self._tokens: set[str] = set()  # the live tokens' keys last looked at
         self.decode_errors = 0
+        self.overwritten = 0  # samples lost to full receive rings (all its subscriptions)
         self.wall0 = time.monotonic()
         self.done_at: float | None = None
         self.done_k = -1  # the tick the sim's 'done' named (K: it ran to the end; less: it was stopped)
@@ -132,7 +133,7 @@ class Supervisor:
             if self.rec.advance():
                 logs.set_sim_time(live.t)
             for _, st, _ in status.drain():
-                self.statuses[st.uav] = st
+                self._on_status(st)
             for _, r, _ in reports.drain():
                 if 0 <= r.uav < self.M:
                     self.reports[r.uav] = r
@@ -159,6 +160,7 @@ class Supervisor:
             if now >= next_ckpt or t_sim - sim_ckpt >= sc.checkpoint_every_s:
                 next_ckpt, sim_ckpt = now + sc.checkpoint_every_s, t_sim
                 self.decode_errors = sum(s.decode_errors for s in subs)
+                self.overwritten = sum(s.overwritten for s in subs)
                 self._checkpoint("running")
             if now >= next_print and live.ticks:
                 next_print = now + sc.print_every_s
@@ -184,12 +186,26 @@ class Supervisor:
         for _, sr, _ in sim_report.drain():
             self.sim_report[sr.part] = sr
         self.decode_errors = sum(s.decode_errors for s in subs)
+        self.overwritten = sum(s.overwritten for s in subs)
         rc = self._write(self.decode_errors, self._wall())
         ready.undeclare()
         token.undeclare()
         tokens.close()
         log.info("shutting down (exit %d)", rc)
         return rc
+
+    def _on_status(self, st: AgentStatus) -> None:
+        """Keeps each agent's newest heartbeat; logs (and records as an event) an agent losing its vehicle."""
+        before = self.statuses.get(st.uav)
+        if before is not None and st.k < before.k and st.header.epoch == before.header.epoch:
+            return  # an older heartbeat of the same agent, overtaken on the bus
+        was_lost = before is not None and before.vehicle_lost
+        if st.vehicle_lost != was_lost:
+            event = "vehicle_lost" if st.vehicle_lost else "vehicle_back"
+            log.log(logging.ERROR if st.vehicle_lost else logging.INFO, "uav%d reports %s", st.uav,
+                    "its vehicle lost: it is not commanding" if st.vehicle_lost else "its vehicle back")  # fmt: skip
+            self.events.append({"who": f"uav{st.uav}", "event": event, "t_s": self._t_now()})
+        self.statuses[st.uav] = st
 
     def _control(self, c: RunControl) -> None:
         if not trusted_control(c, self.ctrl):
@@ -315,6 +331,7 @@ class Supervisor:
                 "control_rejected": self.ctrl.rejected,
                 "control_rejected_reasons": list(self.ctrl.reasons),
                 "supervisor_restarts": restarts,
+                "supervisor_bus_overwritten": self.overwritten,
             },
         )
         return judge(m, self.cfg)

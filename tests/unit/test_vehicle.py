@@ -36,7 +36,7 @@ class _Sub:
     """A ring subscription stand-in: queued states, drained oldest first."""
 
     def __init__(self, states):
-        self.q, self.decode_errors = list(states), 2
+        self.q, self.decode_errors, self.overwritten = list(states), 2, 0
 
     def drain(self):
         out, self.q = [("k", s, 0.0) for s in self.q], []
