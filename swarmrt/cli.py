@@ -4,7 +4,7 @@ swarmrt demo [--out DIR]                      fly the default 3-UAV triangle wit
 swarmrt run CONFIG.yaml [--set k=v ...]       spawn sim + agents + supervisor as OS processes
 swarmrt report RUN_DIR                        rebuild metrics.json and plots of a (partial) run folder
 swarmrt bench nmpc|bus|predict|residual|swarm [--json FILE]   benchmarks (print a table, write JSON)
-swarmrt eval prediction|control|formation|noise|horizon|tsne    the paper's tables and figures
+swarmrt eval prediction|control|formation|noise|horizon|tsne|faults    the paper's tables and figures; the fault table
 swarmrt train predictor|residual|refiner                        learned models (torch)
 """
 
@@ -50,6 +50,7 @@ EVALS = {
     "noise": "Fig. 5: inter-UAV distance convergence under Gaussian and Cauchy disturbances",
     "horizon": "Fig. 6: hover tracking error and solve time against the NMPC horizon N",
     "tsne": "Fig. 7: t-SNE of true against estimated residuals",
+    "faults": "field safety: every fault (kills, link sweeps, fuzz, outage, real drop) as a pass/fail table",
 }
 TRAINERS = {
     "predictor": ("swarmrt.predictor.train", "train the trajectory predictor"),

@@ -6,6 +6,7 @@ from swarmrt.config.run import (
     AgentConfig,
     BusSection,
     ConfigError,
+    LaunchSection,
     ResidualChoice,
     RunConfig,
     ScenarioConfig,
@@ -20,6 +21,7 @@ from swarmrt.config.run import (
 __all__ = [
     "AgentConfig",
     "BusSection",
+    "LaunchSection",
     "ConfigError",
     "DisturbanceConfig",
     "ResidualChoice",

@@ -154,6 +154,22 @@ class BusSection(_Strict):
     )
 
 
+class LaunchSection(_Strict):
+    """How ``swarmrt run`` treats a crashed agent (a child that exits non-zero or is killed by a signal).
+
+    ``never``: the run fails (exit 1) and the others are stopped. ``on-failure``: the agent is started again
+    after ``restart_delay_s``, at most ``max_restarts`` times per UAV, with the same id, config and port; its
+    vehicle is held by the sim's failsafe meanwhile and it rejoins with a new sender epoch. The sim and the
+    supervisor are not restarted by the launcher (a dead sim ends the run; a supervisor restarted by hand
+    resumes its folder)."""
+
+    restart: Literal["never", "on-failure"] = "never"
+    max_restarts: int = Field(3, ge=0, le=100, description="restarts per agent before the run fails")
+    restart_delay_s: float = Field(
+        0.5, ge=0, le=60, description="wall time before a crashed agent is restarted"
+    )
+
+
 class RunConfig(_Strict):
     swarm: str = Field("default", pattern=r"^[A-Za-z0-9_\-]+$")
     clock: Literal["lockstep", "realtime"] = "lockstep"
@@ -166,6 +182,7 @@ class RunConfig(_Strict):
     supervisor: SupervisorConfig = SupervisorConfig()
     links: LinkConfig = LinkConfig()
     bus: BusSection = BusSection()
+    launch: LaunchSection = LaunchSection()
 
     @model_validator(mode="after")
     def _separation_margins(self) -> RunConfig:

@@ -6,7 +6,9 @@ launcher is still its parent before importing anything, so killing the launcher 
 no orphan. Each child has its own zenoh peer session on loopback: multicast scouting off, each listening on
 its own port and connecting to every process started before it. Each child's stdout and stderr (its log lines,
 see :mod:`swarmrt.logs`; ``--log-level`` is passed on) go to ``OUT/logs/<name>.log``. A child that exits
-non-zero fails the run: the launcher logs its name and the tail of its log and stops the rest.
+non-zero fails the run: the launcher logs its name and the tail of its log and stops the rest, unless it is
+an agent and ``launch.restart`` is ``on-failure``: then it is started again (same id, config and port; its old
+log kept as ``agent<i>.log.<n>``) up to ``launch.max_restarts`` times, and rejoins the formation.
 Ctrl-C / SIGTERM stops every child (SIGTERM, then SIGKILL after 5 s); children also get SIGTERM if the
 launcher dies (PR_SET_PDEATHSIG), so no process is left behind.
 
@@ -195,9 +197,33 @@ class Launcher:
         if lines:
             print(lines[-1], flush=True)
 
+    def restart(self, c: Child) -> None:
+        """Start crashed child ``c`` again with its command and environment (the sim's pid refreshed)."""
+        assert c.cmd is not None and c.env is not None
+        c.restarts += 1
+        old = c.log.with_name(f"{c.log.name}.{c.restarts}")
+        c.log.replace(old)
+        env = dict(c.env)
+        sim = next((x for x in self.children if x.role == "sim" and x.proc.poll() is None), None)
+        if sim is not None:
+            env[SIM_PID_ENV] = str(sim.proc.pid)
+        fh = open(c.log, "wb")
+        c.proc = subprocess.Popen(
+            c.cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env
+        )
+        fh.close()
+        log.warning("restarted %s (pid %d), restart %d of %d; its previous log is %s", c.name, c.proc.pid,
+                    c.restarts, self.cfg.launch.max_restarts, old)  # fmt: skip
+
+    def _may_restart(self, c: Child) -> bool:
+        lc = self.cfg.launch
+        return c.role == "agent" and lc.restart == "on-failure" and c.restarts < lc.max_restarts
+
     def wait(self) -> int:
         """0 when every child exits 0; 4 when the supervisor exits 4 (the run is incomplete, see its
-        metrics.json); otherwise 1: the first failure is reported and the rest stopped."""
+        metrics.json); otherwise 1: the first failure is reported and the rest stopped. A crashed agent is
+        restarted instead under ``launch.restart: on-failure`` (within ``launch.max_restarts``)."""
+        pending: dict[str, float] = {}  # child name -> wall time it is due to restart
         self._log_pos = 0
         last_echo = time.monotonic()
         while True:
@@ -213,6 +239,15 @@ class Launcher:
                     log.warning("the supervisor reports an incomplete run (exit 4); stopping the others")
                     self.stop()
                     return 4
+                elif rc != 0 and (c.name in pending or self._may_restart(c)):
+                    if c.name not in pending:
+                        log.error("%s (pid %d) exited with code %d; restarting it in %g s (last lines of %s:\n%s)",
+                                  c.name, c.proc.pid, rc, self.cfg.launch.restart_delay_s, c.log, tail(c.log, 10))  # fmt: skip
+                        pending[c.name] = time.monotonic() + self.cfg.launch.restart_delay_s
+                    running += 1
+                    if time.monotonic() >= pending[c.name]:
+                        del pending[c.name]
+                        self.restart(c)
                 elif rc != 0:
                     log.error(
                         "%s (pid %d) exited with code %d, stopping the others; last lines of %s:\n%s",

@@ -1,0 +1,230 @@
+"""Process-kill rows of ``swarmrt eval faults``: an agent, the sim, the supervisor, the launcher.
+
+Protocol (3 UAVs, triangle on a circle, :data:`~swarmrt.evaluation.faults.procs.BASE`; all kills SIGKILL):
+
+* agent killed (realtime and lockstep, with and without ``launch.restart: on-failure``): UAV 2's agent at sim
+  time 3 s. Drift = max distance of UAV 2 from where it was at its last command (the sim's log names that
+  tick) until its commands came back or the run ended (ticks.csv); neighbours' minimum separation over the
+  run. With restart: t_restart = the sim time (a bus tap) when the launcher started the agent again; rejoin =
+  the first tick after which the formation error (RMS over pairs of ``|d_ij - d_ref|``) stays <= 0.10 m.
+* sim killed (realtime): every agent must publish ``AgentStatus.vehicle_lost`` within 1 s of the kill (wall
+  time at the tap) and send no command after it.
+* supervisor killed (realtime): the run folder must hold ticks.csv rows up to <= 2 s of sim time before the
+  kill and a readable metrics.json; no process of the run may remain after the launcher stops.
+* launcher killed (``swarmrt run`` as a process): 20 ms after its first child appeared (spawn), or at sim time
+  ~4 s (mid-run, with the 2 s readability check); no process of the run may remain 10 s later.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from swarmrt.config import load_config
+from swarmrt.evaluation.faults.procs import LiveRun, Tap, config, listen_ports, run_pids, ticks_rows, wait_for
+from swarmrt.evaluation.faults.rows import FaultRow
+from swarmrt.metrics import formation_errors
+from swarmrt.run.runlog import read_ticks_csv
+
+KILL_AT_S = 3.0
+LOCAL_SIM = "deploy/configs/local_sim.yaml"
+_ROOT = Path(__file__).resolve().parents[3]
+REJOIN_M, REJOIN_S, DRIFT_M = 0.10, 5.0, 0.5
+
+
+def _cmd(only: str, quick: bool) -> str:
+    return f"swarmrt eval faults --only {only}{' --quick' if quick else ''}"
+
+
+def _sim_log_ticks(out: Path, uav: int) -> tuple[int | None, int | None]:
+    """(tick of the killed agent's last command, tick its commands came back) from the sim's log."""
+    text = (out / "logs" / "sim.log").read_text(errors="replace")
+    gone = re.search(rf"uav{uav}: agent gone \(liveliness\), last command for tick (\d+)", text)
+    back = re.search(rf"uav{uav}: commands back at tick (\d+)", text)
+    return (int(gone[1]) if gone else None), (int(back[1]) if back else None)
+
+
+def agent_killed_row(clock: str, restart: bool, quick: bool, work: Path) -> FaultRow:
+    """UAV 2's agent SIGKILLed at sim time 3 s; held in place, neighbours safe, and (restart) rejoined."""
+    duration = (12.0 if clock == "realtime" else 20.0) if restart else 9.0
+    sets = [f"clock={clock}", f"duration_s={duration:g}"]
+    sets += ["launch.restart=on-failure", "launch.restart_delay_s=0.5"] if restart else []
+    cfg, out = config(*sets), work / f"agent-killed-{clock}{'-restart' if restart else ''}"
+    t_restart = None
+    with LiveRun(cfg, out, managed=restart) as run:
+        tap = Tap(run.launcher, cfg)
+        try:
+            tap.wait_sim_time(KILL_AT_S, 120)
+            agent = run.child("agent2")
+            agent.proc.kill()
+            if restart:
+                wait_for(lambda: (tap.poll(), agent.restarts)[1] >= 1, 30, "the restart")
+                t_restart = tap.poll()
+            rc = run.join(180)
+        finally:
+            tap.close()
+        rcs = {c.name: c.proc.returncode for c in run.launcher.children if c.name != "agent2"}
+    m = json.loads((out / "metrics.json").read_text())
+    last, back = _sim_log_ticks(out, 2)
+    ticks = read_ticks_csv(out / "ticks.csv")
+    k = np.rint(ticks.t / cfg.nmpc.dt).astype(int)
+    drift = None
+    if last is not None:
+        held = (k >= last) & (k <= (back if back is not None else k.max()))
+        p = ticks.pos[held, 2]
+        drift = float(np.linalg.norm(p - p[0], axis=1).max()) if len(p) else None
+    measured = {"drift_m": drift, "min_separation_m": m["min_separation_m"], "d_min_m": cfg.nmpc.d_min,
+                "others_nonzero_exits": sum(1 for v in rcs.values() if v != 0), "last_command_tick": last,
+                "supervisor_rc": rcs.get("supervisor")}  # fmt: skip
+    ok = drift is not None and drift <= DRIFT_M and m["min_separation_m"] >= cfg.nmpc.d_min
+    crit = f"UAV 2 within {DRIFT_M} m of where it was killed; min separation >= d_min"
+    if restart:
+        d_ref = cfg.build_scenario().reference.d_ref()
+        err = np.sqrt(np.mean(formation_errors(ticks.pos, None, d_ref) ** 2, axis=1))  # (K,) per tick
+        bad = np.nonzero((ticks.t >= (t_restart or 0.0)) & (err > REJOIN_M))[0]
+        t_ok = float(ticks.t[bad[-1] + 1]) if len(bad) and bad[-1] + 1 < len(err) else None
+        if not len(bad):
+            t_ok = t_restart
+        rejoin = None if t_ok is None or t_restart is None else t_ok - t_restart
+        measured |= {"t_restart_s": t_restart, "rejoin_s": rejoin, "commands_back_tick": back,
+                     "launcher_rc": rc, "restarts": run.child("agent2").restarts}  # fmt: skip
+        ok = ok and rejoin is not None and rejoin <= REJOIN_S and rc == 0
+        crit += f"; restarted, formation error <= {REJOIN_M} m from <= {REJOIN_S:g} s after the restart on"
+    name = f"agent killed ({clock}{', restarted' if restart else ''})"
+    only = f"agent-killed-{clock}{'-restart' if restart else ''}"
+    return FaultRow(fault=name, command=_cmd(only, quick), criterion=crit, measured=measured, passed=ok)
+
+
+def sim_killed_row(quick: bool, work: Path) -> FaultRow:
+    """The sim SIGKILLed mid-run (realtime): every agent reports the loss within 1 s and stops commanding."""
+    cfg, out = config("clock=realtime", "duration_s=30"), work / "sim-killed"
+    with LiveRun(cfg, out) as run:
+        tap = Tap(run.launcher, cfg)
+        try:
+            tap.wait_sim_time(KILL_AT_S, 120)
+            t_kill = time.monotonic()
+            run.child("sim").proc.kill()
+            deadline = t_kill + 2.0
+            while time.monotonic() < deadline:
+                tap.poll()
+                time.sleep(0.01)
+        finally:
+            tap.close()
+    lat = [tap.lost_at[u] - t_kill if u in tap.lost_at else None for u in range(cfg.n_uav)]
+    after = [sum(1 for v, t in tap.cmd_times if v == u and u in tap.lost_at and t > tap.lost_at[u])
+             for u in range(cfg.n_uav)]  # fmt: skip
+    worst = None if None in lat else max(lat)
+    return FaultRow(
+        fault="sim killed (realtime)", command=_cmd("sim-killed", quick),
+        criterion="every agent publishes vehicle_lost within 1 s of the kill and sends no command after it",
+        measured={"worst_report_latency_s": worst, "agents_reporting": sum(x is not None for x in lat),
+                  "commands_after_report": sum(after)},
+        passed=worst is not None and worst <= 1.0 and sum(after) == 0)  # fmt: skip
+
+
+def _readable(out: Path, t_kill: float) -> dict[str, float | int | None]:
+    """How much of a killed run's folder can be read: last ticks.csv time and the lag behind the kill."""
+    try:
+        ticks = read_ticks_csv(out / "ticks.csv", partial=True)
+        last = float(ticks.t[-1]) if len(ticks.t) else None
+    except (OSError, ValueError):
+        last = None
+    try:
+        status = json.loads((out / "metrics.json").read_text()).get("status")
+    except (OSError, ValueError):
+        status = None
+    return {"t_kill_s": t_kill, "last_tick_s": last, "lag_s": None if last is None else t_kill - last,
+            "metrics_readable": int(status is not None)}  # fmt: skip
+
+
+def supervisor_killed_row(quick: bool, work: Path) -> FaultRow:
+    """The supervisor SIGKILLed at sim time ~4 s (realtime): the folder is readable up to <= 2 s before it."""
+    cfg, out = config("clock=realtime", "duration_s=8"), work / "supervisor-killed"
+    with LiveRun(cfg, out) as run:
+        tap = Tap(run.launcher, cfg)
+        try:
+            tap.wait_sim_time(4.0, 120)
+            t_kill = tap.poll()
+            run.child("supervisor").proc.kill()
+            got = _readable(out, t_kill)
+        finally:
+            tap.close()
+    time.sleep(0.5)
+    got["processes_left"] = len(run_pids(str(out)))
+    ok = (
+        got["lag_s"] is not None
+        and got["lag_s"] <= 2.0
+        and got["metrics_readable"]
+        and not got["processes_left"]
+    )
+    return FaultRow(fault="supervisor killed (realtime)", command=_cmd("supervisor-killed", quick),
+                    criterion="ticks.csv readable up to <= 2 s before the kill, metrics.json readable, no process"
+                              " left", measured=got, passed=bool(ok))  # fmt: skip
+
+
+def _swarmrt_run(out: Path, *sets: str) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "swarmrt.cli", "run", LOCAL_SIM, "--out", str(out)]
+    for s in sets:
+        cmd += ["--set", s]
+    return subprocess.Popen(cmd, cwd=_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def launcher_killed_rows(quick: bool, work: Path) -> list[FaultRow]:
+    """``swarmrt run`` SIGKILLed at spawn (first child + 20 ms) and mid-run: nothing left, folder readable."""
+    rows = []
+    out = work / "launcher-killed-spawn"
+    proc = _swarmrt_run(out, "duration_s=60")
+    try:
+        wait_for(lambda: any(a[-1:] != ["--out"] and "_boot" in " ".join(a) for a in run_pids(str(out)).values()),
+                 60, "the first child", every=0.002)  # fmt: skip
+        time.sleep(0.02)
+        proc.kill()
+        proc.wait(10)
+        time.sleep(10.0)
+        left = run_pids(str(out))
+    finally:
+        _kill_all(out)
+    rows.append(FaultRow(fault="launcher killed at spawn", command=_cmd("launcher-killed", quick),
+                         criterion="no process of the run left 10 s after the kill (first child + 20 ms)",
+                         measured={"processes_left": len(left)}, passed=not left))  # fmt: skip
+    out = work / "launcher-killed-mid-run"
+    proc = _swarmrt_run(out, "duration_s=60", "clock=realtime")
+    try:
+        wait_for(lambda: ticks_rows(out) >= 150, 120, "3 s of ticks")  # 50 Hz
+        tap = Tap(listen_ports(str(out)), load_config(_ROOT / LOCAL_SIM))
+        try:
+            tap.wait_sim_time(4.0, 60)
+            t_kill = tap.poll()
+        finally:
+            tap.close()
+        proc.kill()
+        proc.wait(10)
+        time.sleep(10.0)
+        left = run_pids(str(out))
+    finally:
+        _kill_all(out)
+    got = _readable(out, t_kill)
+    got["processes_left"] = len(left)
+    ok = got["lag_s"] is not None and got["lag_s"] <= 2.0 and got["metrics_readable"] and not left
+    rows.append(FaultRow(fault="launcher killed mid-run (realtime)", command=_cmd("launcher-killed", quick),
+                         criterion="no process left 10 s after the kill; ticks.csv readable up to <= 2 s of sim "
+                                   "time before it, metrics.json readable",
+                         measured=got, passed=bool(ok)))  # fmt: skip
+    return rows
+
+
+def _kill_all(out: Path) -> None:
+    for pid in run_pids(str(out)):
+        try:
+            import os
+
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
