@@ -5,6 +5,11 @@ every agent have declared their *ready* tokens, so no tick-0 message is lost.
 
 Lockstep: tick k+1 starts once a command for tick k has arrived from every live agent, or after
 ``sim.lockstep_timeout_s`` of wall time, in which case the missing UAVs keep their last command (counted).
+With ``launch.restart: on-failure``, a lockstep sim whose agent has gone waits for it to come back (up to
+``launch.restart_delay_s + sim.startup_timeout_s`` of wall time): sim time stands still while the launcher
+restarts it, and the tick's state is published again for the restarted agent, which rejoins at that tick.
+(Without the pause the others flew on at 4-5x real time while it booted: 6 s of sim time passed before its
+first command.)
 Realtime: ticks follow the wall clock (``Rate``); each tick hands the newest command of each UAV (the one
 made for the latest tick, never one for a tick ahead of the sim: rejected) to :meth:`Simulator.step`, which
 ages it by its tick exactly as in lockstep, so a UAV whose agent stopped commanding enters the failsafe after
@@ -61,6 +66,7 @@ class SimServer:
         self.skipped = 0  # realtime commands superseded before a tick used them
         self._seen: set[int] = set()  # UAVs whose agent token was ever alive
         self._live: set[int] = set()
+        self._gone_at: dict[int, float] = {}  # lockstep with restarts: gone agents -> wall time they went
 
     def run(self, stop=None) -> int:
         cfg, bus, sim, M = self.cfg, self.bus, self.sim, self.sim.n_uav
@@ -101,7 +107,9 @@ class SimServer:
                 state_pubs[i].put(s)
             clock_pub.put(SimClock(header=Header(src="sim", seq=k, stamp=sim.t), k=k, t=sim.t))
             if lockstep:
-                got = self._collect(cmds, k, agents, cfg.sim.lockstep_timeout_s)
+                got = self._collect(
+                    cmds, k, agents, cfg.sim.lockstep_timeout_s, lambda i: state_pubs[i].put(sim.states()[i])
+                )
             else:
                 rate.sleep()
                 fresh: set[int] = set()  # UAVs whose command arrived in this tick's drain
@@ -149,11 +157,14 @@ class SimServer:
         self._seen |= self._live
         return self._seen - self._live
 
-    def _collect(self, cmds, k: int, agents, timeout: float) -> dict[int, Command]:
-        """Commands for tick k from every live agent, or whatever arrived before the timeout."""
+    def _collect(self, cmds, k: int, agents, timeout: float, republish) -> dict[int, Command]:
+        """Commands for tick k from every live agent, or whatever arrived before the timeout; waits for gone
+        agents that the launcher restarts (``republish(i)`` sends UAV i's state again when it is back)."""
         got: dict[int, Command] = {}
         deadline = time.monotonic() + timeout
-        M, next_live = self.sim.n_uav, 0.0
+        M, next_live, live = self.sim.n_uav, 0.0, set()
+        restarts = self.cfg.launch.restart == "on-failure"
+        rejoin_s = self.cfg.launch.restart_delay_s + self.cfg.sim.startup_timeout_s
         while True:
             for _, c, _ in cmds.drain():
                 if c.k == k and 0 <= c.uav < M:
@@ -166,9 +177,26 @@ class SimServer:
             if now >= next_live:  # liveliness changes rarely: look every ~10 ms
                 live = _uavs(agents.alive(), M)
                 next_live = now + 0.01
-            if (live and live <= set(got)) or now > deadline:
+                if restarts:
+                    self._track_restarts(live, now, republish)
+            waiting = [i for i, t0 in self._gone_at.items() if now - t0 < rejoin_s] if restarts else []
+            if waiting:
+                deadline = max(deadline, min(self._gone_at[i] for i in waiting) + rejoin_s)
+            if (live and live <= set(got) and not waiting) or now > deadline:
                 return got
             cmds.wait(min(0.01, max(deadline - now, 0.0)))  # blocks until a command arrives: no polling
+
+    def _track_restarts(self, live: set[int], now: float, republish) -> None:
+        """Notes agents that went (seen before, token gone) and, when they are back, sends their state again."""
+        self._seen |= live
+        for i in self._seen - live:
+            if i not in self._gone_at:
+                self._gone_at[i] = now
+                log.warning("uav%d: agent gone; waiting up to %.0f s for its restart (sim time stands still)", i,
+                            self.cfg.launch.restart_delay_s + self.cfg.sim.startup_timeout_s)  # fmt: skip
+        for i in live & set(self._gone_at):
+            log.info("uav%d: agent back after %.1f s; it rejoins at this tick", i, now - self._gone_at.pop(i))
+            republish(i)
 
 
 def _uavs(tokens: set[str], n_uav: int) -> set[int]:

@@ -63,6 +63,7 @@ def agent_killed_row(clock: str, restart: bool, quick: bool, work: Path) -> Faul
         try:
             tap.wait_sim_time(KILL_AT_S, 120)
             agent = run.child("agent2")
+            t_kill = tap.poll()
             agent.proc.kill()
             if restart:
                 wait_for(lambda: (tap.poll(), agent.restarts)[1] >= 1, 30, "the restart")
@@ -76,10 +77,18 @@ def agent_killed_row(clock: str, restart: bool, quick: bool, work: Path) -> Faul
     ticks = read_ticks_csv(out / "ticks.csv")
     k = np.rint(ticks.t / cfg.nmpc.dt).astype(int)
     drift = None
-    if last is not None:
-        held = (k >= last) & (k <= (back if back is not None else k.max()))
-        p = ticks.pos[held, 2]
-        drift = float(np.linalg.norm(p - p[0], axis=1).max()) if len(p) else None
+    start = (
+        last if last is not None else int(round(t_kill / cfg.nmpc.dt))
+    )  # a paused lockstep sim logs no hold
+    end = (
+        back
+        if back is not None
+        else int(round(t_restart / cfg.nmpc.dt))
+        if t_restart is not None
+        else k.max()
+    )
+    p = ticks.pos[(k >= start) & (k <= end), 2]
+    drift = float(np.linalg.norm(p - p[0], axis=1).max()) if len(p) else None
     measured = {"drift_m": drift, "min_separation_m": m["min_separation_m"], "d_min_m": cfg.nmpc.d_min,
                 "others_nonzero_exits": sum(1 for v in rcs.values() if v != 0), "last_command_tick": last,
                 "supervisor_rc": rcs.get("supervisor")}  # fmt: skip
