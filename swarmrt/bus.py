@@ -316,7 +316,11 @@ class Bus:
         """Close the session, undeclaring everything it declared (idempotent)."""
         if self._session is not None:
             session, self._session = self._session, None
-            session.close()
+            try:
+                session.close()
+            except zenoh.ZError as exc:  # a peer behind a lossy link may not answer the close in time
+                log.warning("zenoh session close: %s (closing anyway)", exc)
+                return
             log.debug("zenoh session closed")
 
     def __enter__(self) -> Self:

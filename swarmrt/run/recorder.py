@@ -128,6 +128,27 @@ class Recorder:
         some = np.isfinite(written).any(axis=(1, 2))
         return int(np.sum(some & ~self.complete[: self.next_k]))
 
+    def gaps(self, min_ticks: int = 2) -> list[list[float]]:
+        """Runs of at least ``min_ticks`` missing ticks before the newest complete one, as ``[t_from, t_to]``
+        [s] (the first and last missing tick's time): e.g. a network outage that hid every state."""
+        done = self.complete[: self.next_k]
+        idx = np.nonzero(done)[0]
+        if not len(idx):
+            return []
+        miss = ~done[: idx[-1]]
+        out, k = [], 0
+        while k < len(miss):
+            if miss[k]:
+                j = k
+                while j + 1 < len(miss) and miss[j + 1]:
+                    j += 1
+                if j - k + 1 >= min_ticks:
+                    out.append([round(k * self.dt, 6), round(j * self.dt, 6)])
+                k = j + 1
+            else:
+                k += 1
+        return out
+
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``t`` (K',), ``pos`` and ``ref`` (K', M, 3) of the complete ticks (what the metrics are over)."""
         ok = self.complete

@@ -324,6 +324,7 @@ class Supervisor:
                 "ticks_recorded": n_ok,
                 "ticks_expected": self.K,
                 "ticks_partial": self.rec.partial_ticks,
+                "tick_gaps": self.rec.gaps(),
                 "clock": self.cfg.clock,
                 "status": status,
                 "agents_alive": len(self.alive),
