@@ -142,7 +142,7 @@ class Supervisor:
             for _, sr, _ in sim_report.drain():
                 self.sim_report[sr.part] = sr
             now = time.monotonic()
-            if now >= next_alive:
+            if now >= next_alive or (now >= next_print and live.ticks):  # fresh before a status line
                 next_alive = now + ALIVE_EVERY_S
                 up = tokens.alive()
                 if up != self._tokens:
