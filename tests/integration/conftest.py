@@ -11,19 +11,10 @@ from pathlib import Path
 import pytest
 
 from swarmrt.config import load_config
+from swarmrt.evaluation.faults.procs import BASE as FAULT_BASE
 from swarmrt.run.launch import Launcher
 
-BASE = [
-    "duration_s=6.0",
-    "scenario.name=triangle-circle",
-    "scenario.params.d_ref=1.5",
-    "scenario.params.speed=2.0",
-    "scenario.params.radius=6.0",
-    "supervisor.print_every_s=0.5",
-    # generous wall-clock limits: a loaded 2-core CI box must not turn a slow tick into a held command
-    "sim.lockstep_timeout_s=10",
-    "agent.plan_wait_s=10",
-]
+BASE = ["duration_s=6.0", *FAULT_BASE]  # the fault table's 3-UAV circle, 6 s
 
 
 def children_alive(launcher: Launcher) -> list[int]:

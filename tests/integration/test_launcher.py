@@ -19,6 +19,7 @@ import pytest
 
 from bus_schemas import DroneState, keys
 from swarmrt.bus import Bus, loopback_config
+from swarmrt.evaluation.faults.procs import run_pids as procs_run_pids
 from swarmrt.run.launch import free_ports
 from swarmrt.run.runlog import read_ticks_csv
 
@@ -30,18 +31,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def run_pids(out: Path) -> dict[int, list[str]]:
     """pid -> argv of every live (non-zombie) process whose command line names ``out``."""
-    found, me = {}, os.getpid()
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit() or int(d.name) == me:
-            continue
-        try:
-            argv = (d / "cmdline").read_bytes().decode(errors="replace").split("\0")[:-1]
-            state = (d / "stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z" and any(str(out) in a for a in argv):
-            found[int(d.name)] = argv
-    return found
+    return procs_run_pids(str(out))
 
 
 def start_run(out: Path, *sets: str) -> subprocess.Popen:
