@@ -65,8 +65,10 @@ class SimServer:
         self.held = 0
         self.skipped = 0  # realtime commands superseded before a tick used them
         self._seen: set[int] = set()  # UAVs whose agent token was ever alive
-        self._live: set[int] = set()
         self._gone_at: dict[int, float] = {}  # lockstep with restarts: gone agents -> wall time they went
+        self._rejoin_s = (
+            cfg.launch.restart_delay_s + cfg.sim.startup_timeout_s
+        )  # how long a gone agent is awaited
 
     def run(self, stop=None) -> int:
         cfg, bus, sim, M = self.cfg, self.bus, self.sim, self.sim.n_uav
@@ -152,10 +154,13 @@ class SimServer:
         return 0
 
     def _lost(self, agents) -> set[int]:
-        """UAVs whose agent token was alive once and is gone now (updates the live set)."""
-        self._live = _uavs(agents.alive(), self.sim.n_uav)
-        self._seen |= self._live
-        return self._seen - self._live
+        """UAVs whose agent token was alive once and is gone now."""
+        return self._note_live(_uavs(agents.alive(), self.sim.n_uav))
+
+    def _note_live(self, live: set[int]) -> set[int]:
+        """Notes the UAVs whose agent token is alive now; returns those seen before and gone now."""
+        self._seen |= live
+        return self._seen - live
 
     def _collect(self, cmds, k: int, agents, timeout: float, republish) -> dict[int, Command]:
         """Commands for tick k from every live agent, or whatever arrived before the timeout; waits for gone
@@ -164,7 +169,7 @@ class SimServer:
         deadline = time.monotonic() + timeout
         M, next_live, live = self.sim.n_uav, 0.0, set()
         restarts = self.cfg.launch.restart == "on-failure"
-        rejoin_s = self.cfg.launch.restart_delay_s + self.cfg.sim.startup_timeout_s
+        rejoin_s = self._rejoin_s
         while True:
             for _, c, _ in cmds.drain():
                 if c.k == k and 0 <= c.uav < M:
@@ -178,7 +183,7 @@ class SimServer:
                 live = _uavs(agents.alive(), M)
                 next_live = now + 0.01
                 if restarts:
-                    self._track_restarts(live, now, republish)
+                    self._track_restarts(self._note_live(live), live, now, republish)
             waiting = [i for i, t0 in self._gone_at.items() if now - t0 < rejoin_s] if restarts else []
             if waiting:
                 deadline = max(deadline, min(self._gone_at[i] for i in waiting) + rejoin_s)
@@ -186,14 +191,12 @@ class SimServer:
                 return got
             cmds.wait(min(0.01, max(deadline - now, 0.0)))  # blocks until a command arrives: no polling
 
-    def _track_restarts(self, live: set[int], now: float, republish) -> None:
-        """Notes agents that went (seen before, token gone) and, when they are back, sends their state again."""
-        self._seen |= live
-        for i in self._seen - live:
-            if i not in self._gone_at:
-                self._gone_at[i] = now
-                log.warning("uav%d: agent gone; waiting up to %.0f s for its restart (sim time stands still)", i,
-                            self.cfg.launch.restart_delay_s + self.cfg.sim.startup_timeout_s)  # fmt: skip
+    def _track_restarts(self, gone: set[int], live: set[int], now: float, republish) -> None:
+        """Notes agents that went (``gone``: seen before, token gone) and sends the state again to those back."""
+        for i in gone - set(self._gone_at):
+            self._gone_at[i] = now
+            log.warning("uav%d: agent gone; waiting up to %.0f s for its restart (sim time stands still)", i,
+                        self._rejoin_s)  # fmt: skip
         for i in live & set(self._gone_at):
             log.info("uav%d: agent back after %.1f s; it rejoins at this tick", i, now - self._gone_at.pop(i))
             republish(i)

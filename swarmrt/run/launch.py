@@ -55,7 +55,6 @@ class Child:
     proc: subprocess.Popen
     log: Path
     cmd: list[str] | None = None
-    env: dict[str, str] | None = None
     restarts: int = 0
 
 
@@ -128,17 +127,23 @@ class Launcher:
         cmd += [*extra, "--log-level", self.log_level]
         self.ports[name] = port
         log_path = self.out / "logs" / f"{name}.log"
-        fh = open(log_path, "wb")
+        proc = self._popen(cmd, log_path)
+        self.children.append(Child(name, role, proc, log_path, cmd))
+        log.debug("started %s (pid %d): %s", name, proc.pid, " ".join(cmd))
+
+    def _popen(self, cmd: list[str], log_path: Path) -> subprocess.Popen:
+        """Start ``cmd`` with stdout and stderr to ``log_path`` (truncated); a process started while the sim
+        runs is told its pid (whose RunControl to obey)."""
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         sim = next((c for c in self.children if c.role == "sim" and c.proc.poll() is None), None)
-        if sim is not None:  # a process started after the sim knows whose RunControl to obey
+        if sim is not None:
             env[SIM_PID_ENV] = str(sim.proc.pid)
         else:
             env.pop(SIM_PID_ENV, None)
-        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
-        fh.close()
-        self.children.append(Child(name, role, proc, log_path, cmd, env))
-        log.debug("started %s (pid %d): %s", name, proc.pid, " ".join(cmd))
+        with open(log_path, "wb") as fh:
+            return subprocess.Popen(
+                cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env
+            )
 
     def start(self) -> None:
         cfg = self.cfg
@@ -198,20 +203,12 @@ class Launcher:
             print(lines[-1], flush=True)
 
     def restart(self, c: Child) -> None:
-        """Start crashed child ``c`` again with its command and environment (the sim's pid refreshed)."""
-        assert c.cmd is not None and c.env is not None
+        """Start crashed child ``c`` again with its command (its old log kept as ``<name>.log.<n>``)."""
+        assert c.cmd is not None
         c.restarts += 1
         old = c.log.with_name(f"{c.log.name}.{c.restarts}")
         c.log.replace(old)
-        env = dict(c.env)
-        sim = next((x for x in self.children if x.role == "sim" and x.proc.poll() is None), None)
-        if sim is not None:
-            env[SIM_PID_ENV] = str(sim.proc.pid)
-        fh = open(c.log, "wb")
-        c.proc = subprocess.Popen(
-            c.cmd, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env
-        )
-        fh.close()
+        c.proc = self._popen(c.cmd, c.log)
         log.warning("restarted %s (pid %d), restart %d of %d; its previous log is %s", c.name, c.proc.pid,
                     c.restarts, self.cfg.launch.max_restarts, old)  # fmt: skip
 

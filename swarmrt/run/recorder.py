@@ -135,19 +135,16 @@ class Recorder:
         idx = np.nonzero(done)[0]
         if not len(idx):
             return []
-        miss = ~done[: idx[-1]]
-        out, k = [], 0
-        while k < len(miss):
-            if miss[k]:
-                j = k
-                while j + 1 < len(miss) and miss[j + 1]:
-                    j += 1
-                if j - k + 1 >= min_ticks:
-                    out.append([round(k * self.dt, 6), round(j * self.dt, 6)])
-                k = j + 1
-            else:
-                k += 1
-        return out
+        edges = np.diff(np.concatenate([[0], (~done[: idx[-1]]).astype(np.int8), [0]]))
+        starts, ends = (
+            np.nonzero(edges == 1)[0],
+            np.nonzero(edges == -1)[0] - 1,
+        )  # first and last missing tick
+        keep = ends - starts + 1 >= min_ticks
+        return [
+            [round(a * self.dt, 6), round(b * self.dt, 6)]
+            for a, b in zip(starts[keep], ends[keep], strict=True)
+        ]
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``t`` (K',), ``pos`` and ``ref`` (K', M, 3) of the complete ticks (what the metrics are over)."""

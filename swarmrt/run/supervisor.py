@@ -159,8 +159,7 @@ class Supervisor:
                 self.rec.flush(sync)
             if now >= next_ckpt or t_sim - sim_ckpt >= sc.checkpoint_every_s:
                 next_ckpt, sim_ckpt = now + sc.checkpoint_every_s, t_sim
-                self.decode_errors = sum(s.decode_errors for s in subs)
-                self.overwritten = sum(s.overwritten for s in subs)
+                self._tally(subs)
                 self._checkpoint("running")
             if now >= next_print and live.ticks:
                 next_print = now + sc.print_every_s
@@ -185,14 +184,18 @@ class Supervisor:
         self.rec.advance(final=True)
         for _, sr, _ in sim_report.drain():
             self.sim_report[sr.part] = sr
-        self.decode_errors = sum(s.decode_errors for s in subs)
-        self.overwritten = sum(s.overwritten for s in subs)
+        self._tally(subs)
         rc = self._write(self.decode_errors, self._wall())
         ready.undeclare()
         token.undeclare()
         tokens.close()
         log.info("shutting down (exit %d)", rc)
         return rc
+
+    def _tally(self, subs) -> None:
+        """Its subscriptions' counters: malformed samples dropped, samples lost to full rings."""
+        self.decode_errors = sum(s.decode_errors for s in subs)
+        self.overwritten = sum(s.overwritten for s in subs)
 
     def _on_status(self, st: AgentStatus) -> None:
         """Keeps each agent's newest heartbeat; logs (and records as an event) an agent losing its vehicle."""

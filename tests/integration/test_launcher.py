@@ -8,7 +8,6 @@ one still there at the end of a test is killed by pid in a ``finally``.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -19,6 +18,7 @@ import pytest
 
 from bus_schemas import DroneState, keys
 from swarmrt.bus import Bus, loopback_config
+from swarmrt.evaluation.faults.procs import kill_all as procs_kill_all
 from swarmrt.evaluation.faults.procs import run_pids as procs_run_pids
 from swarmrt.run.launch import free_ports
 from swarmrt.run.runlog import read_ticks_csv
@@ -42,11 +42,7 @@ def start_run(out: Path, *sets: str) -> subprocess.Popen:
 
 
 def kill_all(out: Path) -> None:
-    for pid in run_pids(out):
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+    procs_kill_all(str(out))
 
 
 @pytest.mark.parametrize(

@@ -80,7 +80,7 @@ from bus_schemas import (
 from sim.limits import VehicleLimits, clamp_force
 from swarmrt.config import RunConfig, load_config
 from swarmrt.evaluation.faults.fuzz_payloads import BIG, Lane, Payload, generate, lanes, readers
-from swarmrt.evaluation.faults.rows import FaultRow
+from swarmrt.evaluation.faults.rows import CIRCLE, FaultRow
 from swarmrt.run.launch import Launcher, free_ports
 from swarmrt.run.runlog import METRICS_JSON, TICKS_CSV, read_ticks_csv
 
@@ -93,10 +93,7 @@ RATE = 1500.0  # [payloads/s]
 LEAD_S, END_MARGIN_S, TAIL_S, WALL_SLACK_S = 3.0, 3.0, 2.0, 120.0  # [s]
 OVERRIDES = [
     "clock=realtime",
-    "scenario.name=triangle-circle",
-    "scenario.params.d_ref=1.5",
-    "scenario.params.speed=2.0",
-    "scenario.params.radius=6.0",
+    *CIRCLE,
     "supervisor.print_every_s=1.0",
 ]
 VICTIM, KICK_FROM, KICK_EVERY, KICK_STOP_S, ACC_TOL = 1, 40, 10, 2.0, 2.0  # -, ticks, ticks, s, m/s^2

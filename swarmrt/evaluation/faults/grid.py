@@ -23,7 +23,7 @@ from collections.abc import Callable
 import numpy as np
 
 from swarmrt.config import load_config
-from swarmrt.evaluation.faults.rows import FaultRow
+from swarmrt.evaluation.faults.rows import CIRCLE, FaultRow
 from swarmrt.metrics import formation_rmse, min_separation
 from swarmrt.run.inprocess import run_inprocess
 
@@ -32,8 +32,6 @@ SKIP_S = 1.0
 LOSSES = (0.0, 0.2, 0.5, 0.8)
 DELAYS_MS = (0.0, 100.0, 200.0, 500.0)
 GE = {"p_good_to_bad": 0.02, "p_bad_to_good": 0.02, "loss_good": 0.0, "loss_bad": 1.0}
-CIRCLE = ["scenario.name=triangle-circle", "scenario.params.d_ref=1.5", "scenario.params.radius=6.0",
-          "scenario.params.speed=2.0"]  # fmt: skip
 SWAP = ["scenario.name=triangle-swap"]
 
 

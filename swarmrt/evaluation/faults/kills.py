@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import re
-import signal
 import subprocess
 import sys
 import time
@@ -28,7 +27,16 @@ from pathlib import Path
 import numpy as np
 
 from swarmrt.config import load_config
-from swarmrt.evaluation.faults.procs import LiveRun, Tap, config, listen_ports, run_pids, ticks_rows, wait_for
+from swarmrt.evaluation.faults.procs import (
+    LiveRun,
+    Tap,
+    config,
+    kill_all,
+    listen_ports,
+    run_pids,
+    ticks_rows,
+    wait_for,
+)
 from swarmrt.evaluation.faults.rows import FaultRow
 from swarmrt.metrics import formation_errors
 from swarmrt.run.runlog import read_ticks_csv
@@ -194,31 +202,25 @@ def launcher_killed_rows(quick: bool, work: Path) -> list[FaultRow]:
         wait_for(lambda: any(a[-1:] != ["--out"] and "_boot" in " ".join(a) for a in run_pids(str(out)).values()),
                  60, "the first child", every=0.002)  # fmt: skip
         time.sleep(0.02)
-        proc.kill()
-        proc.wait(10)
-        time.sleep(10.0)
-        left = run_pids(str(out))
+        left = _kill_and_look(proc, out)
     finally:
-        _kill_all(out)
+        kill_all(str(out))
     rows.append(FaultRow(fault="launcher killed at spawn", command=_cmd("launcher-killed", quick),
                          criterion="no process of the run left 10 s after the kill (first child + 20 ms)",
                          measured={"processes_left": len(left)}, passed=not left))  # fmt: skip
     out = work / "launcher-killed-mid-run"
     proc = _swarmrt_run(out, "duration_s=60", "clock=realtime")
     try:
-        wait_for(lambda: ticks_rows(out) >= 150, 120, "3 s of ticks")  # 50 Hz
+        wait_for(lambda: ticks_rows(out) >= 150, 120, "150 rows of ticks.csv")  # the tap's ports are up then
         tap = Tap(listen_ports(str(out)), load_config(_ROOT / LOCAL_SIM))
         try:
             tap.wait_sim_time(4.0, 60)
             t_kill = tap.poll()
         finally:
             tap.close()
-        proc.kill()
-        proc.wait(10)
-        time.sleep(10.0)
-        left = run_pids(str(out))
+        left = _kill_and_look(proc, out)
     finally:
-        _kill_all(out)
+        kill_all(str(out))
     got = _readable(out, t_kill)
     got["processes_left"] = len(left)
     ok = got["lag_s"] is not None and got["lag_s"] <= 2.0 and got["metrics_readable"] and not left
@@ -229,11 +231,9 @@ def launcher_killed_rows(quick: bool, work: Path) -> list[FaultRow]:
     return rows
 
 
-def _kill_all(out: Path) -> None:
-    for pid in run_pids(str(out)):
-        try:
-            import os
-
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
+def _kill_and_look(proc: subprocess.Popen, out: Path) -> dict[int, list[str]]:
+    """SIGKILL the launcher ``proc``; the processes of run ``out`` still alive 10 s later."""
+    proc.kill()
+    proc.wait(10)
+    time.sleep(10.0)
+    return run_pids(str(out))

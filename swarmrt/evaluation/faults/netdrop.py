@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from swarmrt.config import RunConfig, load_config
-from swarmrt.evaluation.faults.rows import FaultRow, skipped_row
+from swarmrt.evaluation.faults.rows import CIRCLE, FaultRow, skipped_row
 from swarmrt.metrics import constrained_pairs, formation_errors, pair_distances
 from swarmrt.run.launch import Launcher, Placement
 from swarmrt.run.netns import NetnsLab, netns_lab, netns_unavailable
@@ -58,10 +58,7 @@ CRITERION = (
 )
 OVERRIDES = [
     "clock=realtime",
-    "scenario.name=triangle-circle",
-    "scenario.params.d_ref=1.5",
-    "scenario.params.speed=2.0",
-    "scenario.params.radius=6.0",
+    *CIRCLE,
     "supervisor.print_every_s=1.0",
     "sim.startup_timeout_s=60",  # the lossy agent's zenoh handshake alone can take 30 s at 40 % drop
 ]

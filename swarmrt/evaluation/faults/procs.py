@@ -10,6 +10,7 @@ and commands, stamping each with ``time.monotonic``.
 from __future__ import annotations
 
 import os
+import signal
 import threading
 import time
 from collections.abc import Callable
@@ -18,13 +19,11 @@ from pathlib import Path
 from bus_schemas import AgentStatus, Command, DroneState, keys
 from swarmrt.bus import Bus, loopback_config
 from swarmrt.config import RunConfig, load_config
+from swarmrt.evaluation.faults.rows import CIRCLE
 from swarmrt.run.launch import Launcher, free_ports
 
 BASE = [
-    "scenario.name=triangle-circle",
-    "scenario.params.d_ref=1.5",
-    "scenario.params.speed=2.0",
-    "scenario.params.radius=6.0",
+    *CIRCLE,
     "supervisor.print_every_s=0.5",
     # generous wall-clock limits: a loaded 2-core box must not turn a slow tick into a held command
     "sim.lockstep_timeout_s=10",
@@ -55,6 +54,15 @@ def run_pids(marker: str) -> dict[int, list[str]]:
         if state != "Z" and any(marker in a for a in argv):
             found[int(d.name)] = argv
     return found
+
+
+def kill_all(marker: str) -> None:
+    """SIGKILL every process :func:`run_pids` finds for ``marker`` (clean-up after a launcher was killed)."""
+    for pid in run_pids(marker):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
 
 
 def listen_ports(marker: str) -> list[int]:

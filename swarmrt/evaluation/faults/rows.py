@@ -10,6 +10,14 @@ from __future__ import annotations
 
 from pydantic import BaseModel, ConfigDict, Field
 
+CIRCLE = [
+    "scenario.name=triangle-circle",
+    "scenario.params.d_ref=1.5",
+    "scenario.params.speed=2.0",
+    "scenario.params.radius=6.0",
+]
+"""The fault table's scenario: 3 UAVs in a triangle (d_ref 1.5 m) on a 6 m circle at 2 m/s (config overrides)."""
+
 
 class FaultRow(BaseModel):
     """A fault-table row (the JSON contract: ``fault``, ``command``, ``criterion``, ``measured``, ``pass``)."""
