@@ -42,6 +42,7 @@ HEAR_WITHIN_S = 2.0  # a neighbour not heard from this long after the first tick
 _SOURCES = {  # AlignedNeighbour.source, in the logs
     "late": "their late plans",
     "forecast": "the predictor's forecast",
+    "slot": "their formation slots (silent)",
     "last": "their last position",
     "assumed": "their formation slots (never heard from)",
 }

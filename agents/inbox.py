@@ -8,14 +8,23 @@ The newest released plan per neighbour is the one the controller uses; the plans
 neighbour's observed history for the predictor.
 
 A plan is turned into arrays once, when it is released (it was validated once, at decode). A *silent*
-neighbour, whose newest plan no longer covers the horizon (:func:`swarmrt.neighbours.needs_forecast`), flies
-the neighbour predictor's forecast from the plans' first samples (the predictor runs only then), held still
-``MAX_EXTRAPOLATION_S`` after the newest plan; silent for ``SILENT_STOP_S``, it is held at its last known
-position (the first sample of its newest plan) instead: a vehicle that stops commanding is held where it was
-by its flight controller (the sim's failsafe: at once when its agent dies), and the forecast's point, 1 s of
-its last velocity further on, let the others meet a killed neighbour a loop later 0.076 m apart (0.79 m
-now; docs/BENCHMARKS.md, "Silent neighbours"). A neighbour never heard from (no plan released yet) is given
-its assumed trajectory (the agent passes its formation slot) and counted.
+neighbour, whose newest plan no longer covers the horizon (:func:`swarmrt.neighbours.needs_forecast`), is
+flown, for ``SILENT_STOP_S`` after its newest plan, on its **formation slot** offset by the deviation from it
+at which that plan started (``slot_ticks``), when that deviation was within ``FORMATION_GATE_M``: a silent
+neighbour whose agent is alive and commanding flies its mission, and one that stopped is told by its
+liveliness or ``commanding`` token (the agent's ``gone``, held where it stopped). Before, it flew the
+neighbour predictor's forecast held still 1 s after its newest plan, a ghost standing in the path: a trailing
+UAV dodged it by up to 0.68 m and two blind UAVs of a swap crept toward each other's ghosts (circle under
+Gilbert-Elliott bursts 0.14 m formation RMSE, swap 0.477 m minimum separation; now 0.004 m and 0.546 m;
+circle at 80 % loss, 500 ms: 0.058 -> 0.004 m; ``swarmrt eval faults --only circle swap bursts``). The risk, where
+no token tells: a stopped neighbour not known to be gone is flown on its slot for up to ``SILENT_STOP_S``; on
+the killed-agent protocol of docs/BENCHMARKS.md ("Silent neighbours") the worst pass stayed 0.792 m without
+the token and 0.85 m with it, as before (the others meet the stopped UAV a loop later). A straggler (deviation above the gate) still flies the predictor's forecast (the predictor runs
+only then), held still ``MAX_EXTRAPOLATION_S`` after its newest plan, and gives no formation term even with
+fresh plans (``stray_ticks``; following one pulled the others' formation to 0.10 m RMSE over real 40 % drop).
+Silent for ``SILENT_STOP_S``, any neighbour is held at its last known position (the first sample of its newest
+plan): a vehicle that stops commanding is held where it was by its flight controller. A neighbour never heard
+from (no plan released yet) is given its assumed trajectory (the agent passes its formation slot) and counted.
 
 Which arrived plans are admitted (at each :meth:`PlanInbox.release`), per neighbour j:
 
@@ -55,6 +64,7 @@ from swarmrt.trajectory import Trajectory4D
 KIND = "PlanBroadcast"
 # plans' first samples kept per neighbour: >= 0.8 s at 20 Hz for the learned predictor's 8 frames at 10 Hz
 HISTORY = 24
+FORMATION_GATE_M = 1.0  # newest plan starting farther than this from its slot: a straggler [m]
 MAX_EXTRAPOLATION_S = 1.0  # a silent neighbour's predicted position stops moving 1 s after its newest plan
 SILENT_STOP_S = 3.0  # silent this long after its newest plan's t0, a neighbour is held where it was then [s]
 CONFIRM = 2  # plans in a row from a new epoch before it replaces the current one
@@ -96,6 +106,8 @@ class PlanInbox:
         self.implausible = 0  # plans from the future of our clock, or whose seq runs ahead of their t0
         self.restarts: dict[int, int] = {j: 0 for j in self.neighbours}  # epoch changes after the first
         self.forecasts = 0  # neighbour-ticks flown on the predictor's forecast (silent neighbour)
+        self.slot_ticks = 0  # neighbour-ticks flown on its formation slot (silent, was in formation)
+        self.stray_ticks = 0  # neighbour-ticks whose newest plan was off its slot (no formation term)
         self.gone_ticks = 0  # neighbour-ticks avoided held where a dead neighbour's vehicle stopped
         self.silent_ticks = 0  # neighbour-ticks of a silent neighbour (newest plan past its end)
         self.unheard_ticks = 0  # neighbour-ticks flown without any plan of that neighbour
@@ -230,6 +242,12 @@ class PlanInbox:
             plan = self.plans.get(j)
             d = float(row[j])
             nb = NeighbourInput(j, plan, d if d > 0 else None, None, t)
+            dev = None  # (3,) [m] where the newest plan started, relative to j's formation slot then
+            if plan is not None and assumed is not None:
+                t0 = float(plan.t[0])
+                dev = plan.pos[0] - assumed(j, np.array([t0]))[0, :3]
+                nb.in_formation = bool(np.linalg.norm(dev) <= FORMATION_GATE_M)
+                self.stray_ticks += not nb.in_formation
             if plan is not None and j in gone:
                 t_stop = min(float(plan.t[0]) + self.dt, float(plan.t[-1]))
                 nb.plan, nb.last_t, nb.last_pos = None, t_stop, plan.sample(np.array([t_stop]))[0]
@@ -243,13 +261,17 @@ class PlanInbox:
             elif needs_forecast(plan, t, stale_after):
                 hist = self.history[j]
                 self.silent_ticks += 1
-                if t - hist[-1][0] < SILENT_STOP_S:
+                if t - hist[-1][0] >= SILENT_STOP_S:
+                    nb.last_t, nb.last_pos = hist[-1][0], np.asarray(hist[-1][1], dtype=float)
+                elif nb.in_formation and dev is not None and grid is not None:
+                    x = assumed(j, grid)
+                    nb.slot = Trajectory4D.uniform(float(grid[0]), self.dt, x[:, :3] + dev, x[:, 3:6])
+                    self.slot_ticks += 1
+                else:
                     t_hist = np.array([h[0] for h in hist])
                     nb.forecast = predictor.forecast(t_hist, np.array([h[1] for h in hist], dtype=float))
                     nb.forecast_until = float(t_hist[-1]) + MAX_EXTRAPOLATION_S
                     self.forecasts += 1
-                else:
-                    nb.last_t, nb.last_pos = hist[-1][0], np.asarray(hist[-1][1], dtype=float)
             out.append(nb)
         return out
 

@@ -65,6 +65,9 @@ class AgentProcess:
         self.vehicle = vehicle if vehicle is not None else SimBusVehicle(bus, cfg.swarm, uav)
         self._tokens = {j: keys.alive(cfg.swarm, "agent", f"uav{j}") for j in self.agent.neighbours}
         self._seen_up: set[int] = set()  # neighbours whose liveliness token was seen
+        self._cmd_keys = {j: keys.alive(cfg.swarm, "commanding", f"uav{j}") for j in self.agent.neighbours}
+        self._seen_cmd: set[int] = set()  # neighbours whose "commanding" token was seen
+        self._cmd_token = None  # our "commanding" token, declared while we command the vehicle
         self._gone_logged: frozenset[int] = frozenset()
         a = self.agent
         log.info(
@@ -89,6 +92,7 @@ class AgentProcess:
         report_pub = bus.publisher(keys.report(sw, me), block=True)
         token = bus.declare_token(keys.alive(sw, "agent", f"uav{me}"))
         live = bus.liveliness(keys.all_alive(sw, "agent"))
+        self._cmd_live = bus.liveliness(keys.all_alive(sw, "commanding"))
         want = set(self._tokens.values())
         deadline = time.monotonic() + self.cfg.sim.startup_timeout_s
         while not want <= live.alive() and time.monotonic() < deadline:
@@ -127,6 +131,7 @@ class AgentProcess:
             if out.plan is not None:
                 plan_pub.put(out.plan)
             veh.send(out.setpoint)
+            self._commanding(True)
             self._sent_lost += self._lost_since is not None  # 0 by design: counted to show it
             last = state
             if state.k % self.cfg.agent.status_every == 0:
@@ -138,6 +143,7 @@ class AgentProcess:
         report_pub.wait_matching(1.0)
         report_pub.put(self._report(subs))
         time.sleep(0.1)
+        self._commanding(False)
         ready.undeclare()
         token.undeclare()
         veh.close()
@@ -165,9 +171,19 @@ class AgentProcess:
                 else f"no state for {silent:.2f} s"
             )
             log.error("vehicle lost: %s; not commanding it (its failsafe holds it)", why)
+            self._commanding(False)
             if last is not None:
                 status_pub.put(self._status(last, subs))
         return True
+
+    def _commanding(self, on: bool) -> None:
+        """Declare (on) or undeclare our ``alive/commanding/uav<i>`` token: neighbours avoid a UAV whose
+        token went as held where it stopped (:meth:`_gone`), as for a dead agent."""
+        if on and self._cmd_token is None:
+            self._cmd_token = self.bus.declare_token(keys.alive(self.swarm, "commanding", f"uav{self.uav}"))
+        elif not on and self._cmd_token is not None:
+            self._cmd_token.undeclare()
+            self._cmd_token = None
 
     @staticmethod
     def _where(state: VehicleState | None) -> tuple[float, np.ndarray]:
@@ -186,14 +202,22 @@ class AgentProcess:
         return {j for j, key in self._tokens.items() if key in alive}
 
     def _gone(self, live) -> frozenset[int]:
-        """Neighbours whose agent was alive and whose liveliness token has vanished (their vehicles hold)."""
+        """Neighbours whose agent was alive and whose liveliness token has vanished, or that commanded their
+        vehicle and no longer do (their ``commanding`` token went: vehicle lost): their vehicles hold.
+
+        Silence alone does not make a neighbour gone: a silent neighbour flies its slot
+        (:mod:`agents.inbox`), so only these tokens tell the others that it stopped."""
         up = self._up(live)
         self._seen_up |= up
-        gone = frozenset(self._seen_up - up)
+        alive = self._cmd_live.alive()
+        cmd_up = {j for j, key in self._cmd_keys.items() if key in alive}
+        self._seen_cmd |= cmd_up
+        gone = frozenset((self._seen_up - up) | (self._seen_cmd - cmd_up))
         if gone != self._gone_logged:
             if gone - self._gone_logged:
                 log.warning(
-                    "neighbour(s) %s gone (liveliness): avoided where their vehicles hold", sorted(gone)
+                    "neighbour(s) %s gone (liveliness) or not commanding: avoided where their vehicles hold",
+                    sorted(gone - self._gone_logged),
                 )
             if self._gone_logged - gone:
                 log.info("neighbour(s) %s back", sorted(self._gone_logged - gone))

@@ -48,7 +48,10 @@ class NeighbourInput:
     distance to j (paper's d_ref_ij), or None if j is not a formation partner (separation only).
     ``forecast``: the neighbour predictor's trajectory, given only when :func:`needs_forecast` (the only case
     it is used); ``forecast_until`` [s]: the forecast is held still after this time. ``assumed``: where j is
-    assumed to be while nothing at all was heard from it (its formation slot), used only then.
+    assumed to be while nothing at all was heard from it (its formation slot), used only then. ``slot``: where
+    a silent neighbour that was in formation is assumed to fly (its slot, offset by its last known deviation
+    from it), used instead of a forecast. ``in_formation``: j's newest plan starts near its formation slot;
+    False for a straggler, whose plans give no formation term (never pull the formation toward it).
     """
 
     uav: int
@@ -59,6 +62,8 @@ class NeighbourInput:
     forecast: Trajectory4D | None = None
     forecast_until: float | None = None
     assumed: Trajectory4D | None = None
+    slot: Trajectory4D | None = None
+    in_formation: bool = True
 
 
 @dataclass
@@ -99,7 +104,7 @@ def _from_plan(nb: NeighbourInput, pos: np.ndarray, t: float, d_min: float, sep_
         pos,
         float(nb.d_ref) if nb.d_ref is not None else 0.0,
         d_min + sep_margin + (0.0 if fresh else stale_margin),
-        fresh and nb.d_ref is not None,
+        fresh and nb.d_ref is not None and nb.in_formation,
         stale=not fresh,
         source="plan" if fresh else "late",
     )
@@ -131,6 +136,8 @@ def align_neighbour(
     if nb.forecast is not None and nb.forecast.is_finite():
         pos = nb.forecast.sample(grid, nb.forecast_until)
         return AlignedNeighbour(nb.uav, pos, d_ref, d_stale, False, True, rejected, "forecast")
+    if nb.slot is not None and nb.slot.is_finite():
+        return AlignedNeighbour(nb.uav, nb.slot.sample(grid), d_ref, d_stale, False, True, rejected, "slot")
     last = None
     if nb.last_pos is not None and np.all(np.isfinite(nb.last_pos)):
         last = np.asarray(nb.last_pos, dtype=float).reshape(3)

@@ -2,7 +2,8 @@
 forecast becoming the neighbour's trajectory over the horizon, until the neighbour has been silent so long
 that it is held at its last known position; a late plan is used for the part it covers;
 sender epochs and plausible times keep forged plans from blinding the receiver; never-heard neighbours are
-counted and given their assumed trajectory."""
+counted and given their assumed trajectory; a silent neighbour in formation flies its slot, a straggler gives
+no formation term."""
 
 import logging
 
@@ -190,3 +191,52 @@ def test_a_never_heard_neighbour_gets_its_assumed_trajectory_and_is_counted():
     inbox.release(DT)
     (nb,) = inbox.neighbour_inputs(DT, D_REF, pred, 0.3, lambda j, times: slot, grid + DT)
     assert nb.plan is not None and nb.assumed is None and inbox.never_heard == [] and inbox.unheard_ticks == 2
+
+
+def _slot_of_1(offset_y: float):
+    """assumed(j, times): neighbour 1's formation slot, flying +x at 2 m/s at height 2 (``offset_y`` from the
+    path the plans of :func:`_plan` fly)."""
+
+    def assumed(j, times):
+        assert j == 1
+        x = np.zeros((times.size, 6))
+        x[:, 0], x[:, 1], x[:, 2], x[:, 3] = 2.0 * times, offset_y, 2.0, 2.0
+        return x
+
+    return assumed
+
+
+def test_a_silent_neighbour_in_formation_flies_its_slot_offset_by_its_last_deviation():
+    inbox, pred = _silent_inbox(), CountingCV()
+    t = 2.0  # silent (last plan ended at 1.25 s), and 1 s past the forecast's hold time
+    grid = t + DT * np.arange(N + 1)
+    (nb,) = inbox.neighbour_inputs(t, D_REF, pred, 0.3, _slot_of_1(0.2), grid)
+    assert pred.calls == 0 and nb.forecast is None and nb.in_formation and inbox.slot_ticks == 1
+    (a,) = align_neighbours([nb], t, grid, 0.5, 0.05, 0.3, 0.3)
+    assert a.source == "slot" and a.stale and not a.formation and a.d_sep == 0.5 + 0.05 + 0.3
+    # it keeps flying (x = 2 t), not a ghost held at 1.45 s; y: slot 0.2 + its deviation -0.2 at the last plan
+    np.testing.assert_allclose(a.pos[:, 0], 2.0 * grid, atol=1e-9)
+    np.testing.assert_allclose(a.pos[:, 1], 0.0, atol=1e-12)
+    # silent for SILENT_STOP_S: held at its last known position all the same
+    t = 0.45 + SILENT_STOP_S
+    (nb,) = inbox.neighbour_inputs(t, D_REF, pred, 0.3, _slot_of_1(0.2), t + DT * np.arange(N + 1))
+    assert nb.slot is None and nb.last_t == pytest.approx(0.45)
+
+
+def test_a_straggler_gives_no_formation_term_and_flies_the_forecast_when_silent():
+    inbox, pred = PlanInbox(0, [1], LinkTable(), DT), CountingCV()
+    far = _slot_of_1(1.5)  # its plans start 1.5 m from its slot: beyond FORMATION_GATE_M
+    for k in range(10):
+        inbox.put(_plan(k))
+        t = DT * (k + 1)
+        inbox.release(t)
+        grid = t + DT * np.arange(N + 1)
+        (nb,) = inbox.neighbour_inputs(t, D_REF, pred, 0.3, far, grid)
+        (a,) = align_neighbours([nb], t, grid, 0.5, 0.05, 0.3, 0.3)
+        assert a.source == "plan" and not a.stale and not a.formation  # fresh, avoided, never chased
+        (near,) = inbox.neighbour_inputs(t, D_REF, pred, 0.3, _slot_of_1(0.5), grid)
+        assert align_neighbours([near], t, grid, 0.5, 0.05, 0.3, 0.3)[0].formation  # within the gate: on
+    assert inbox.stray_ticks == 10
+    t = 1.3
+    (nb,) = inbox.neighbour_inputs(t, D_REF, pred, 0.3, far, t + DT * np.arange(N + 1))
+    assert nb.slot is None and nb.forecast is not None and pred.calls == 1
