@@ -48,6 +48,7 @@ from swarmrt import logs
 from swarmrt.bus import Bus
 from swarmrt.config import RunConfig
 from swarmrt.runcontrol import ControlSource, trusted_control
+from swarmrt.security.src import src_matches
 
 log = logging.getLogger(__name__)
 LIVELINESS_EVERY_S = 0.01  # a lockstep wait re-reads the neighbours' liveliness this often
@@ -62,6 +63,10 @@ class AgentProcess:
         self.uav, self.cfg, self.bus = uav, cfg, bus
         self.agent = DroneAgent(uav, cfg)
         self.swarm = cfg.swarm
+        if vehicle is None and cfg.vehicle.backend == "mavlink":  # PX4 offboard / ArduPilot GUIDED
+            from agents.mavlink_run import for_run  # pymavlink only where it is used
+
+            vehicle = for_run(bus, cfg, uav)  # flies to its start position first
         self.vehicle = vehicle if vehicle is not None else SimBusVehicle(bus, cfg.swarm, uav)
         self._tokens = {j: keys.alive(cfg.swarm, "agent", f"uav{j}") for j in self.agent.neighbours}
         self._seen_up: set[int] = set()  # neighbours whose liveliness token was seen
@@ -80,10 +85,12 @@ class AgentProcess:
         a, bus, sw, me, veh = self.agent, self.bus, self.swarm, self.uav, self.vehicle
         self._plan_arrived = threading.Event()  # set by any neighbour's plan: _wait_plans blocks on it
         plan_subs = [
-            bus.subscribe(keys.plan(sw, j), PlanBroadcast, capacity=256, wake=self._plan_arrived)
+            bus.subscribe(
+                keys.plan(sw, j), PlanBroadcast, capacity=256, wake=self._plan_arrived, check=src_matches
+            )
             for j in a.neighbours
         ]
-        ctrl_sub = bus.subscribe(keys.control(sw), RunControl, capacity=8)
+        ctrl_sub = bus.subscribe(keys.control(sw), RunControl, capacity=8, check=src_matches)
         self.ctrl = ControlSource.from_env()  # whose RunControl is obeyed (the sim's)
         mode_sub = bus.subscribe(keys.mode(sw), ModeRequest, capacity=16)
         estop_sub = bus.subscribe(keys.estop(sw), EStop, capacity=4)
@@ -321,6 +328,7 @@ class AgentProcess:
             vehicle_lost_events=self._lost_events,
             vehicle_lost_s=self._lost_s + (time.monotonic() - self._lost_since if self._lost_since else 0.0),
             setpoints_while_lost=self._sent_lost,
+            src_mismatch_dropped=sum(sb.src_mismatch for sb in subs),
         )
 
 

@@ -215,6 +215,7 @@ class AgentReport(Message):
     them, ``bus_overwritten`` samples lost to a full receive ring. Loss of the vehicle (no state for
     ``agent.vehicle_lost_after_s``): ``vehicle_lost_events`` how often, ``vehicle_lost_s`` wall time in total,
     ``setpoints_while_lost`` setpoints sent meanwhile (0: the agent stops commanding).
+    ``src_mismatch_dropped``: plans and run-control messages whose sender did not match their key (dropped).
     """
 
     uav: UavId
@@ -253,6 +254,7 @@ class AgentReport(Message):
     vehicle_lost_events: Count = 0
     vehicle_lost_s: NonNegFloat = 0.0
     setpoints_while_lost: Count = 0
+    src_mismatch_dropped: Count = 0
 
 
 SIM_REPORT_PART_UAVS = MAX_ARRAY_SAMPLES
@@ -287,7 +289,8 @@ class SimReport(Message):
     ``uavs`` sorted by UAV and distinct within a part; the totals (UAV-ticks ``held`` and ``failsafe_ticks``,
     commands ``clamped`` and ``rejected``, ``decode_errors`` of commands that failed to decode at the sim) are
     over the whole swarm and the same in every part. ``commands_skipped``: realtime commands superseded by a newer
-    one of the same UAV before a tick used them; ``overwritten``: commands lost to a full receive ring.
+    one of the same UAV before a tick used them; ``overwritten``: commands lost to a full receive ring;
+    ``src_mismatch_dropped``: commands whose ``header.src``/``uav`` did not match their key (dropped).
     """
 
     pid: Count
@@ -302,6 +305,7 @@ class SimReport(Message):
     decode_errors: Count
     commands_skipped: Count = 0
     overwritten: Count = 0
+    src_mismatch_dropped: Count = 0
 
     @model_validator(mode="after")
     def _consistent(self) -> SimReport:

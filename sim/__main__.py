@@ -17,6 +17,10 @@ def main(pa: ProcessArgs) -> int:
     stop = Stop()
     with Bus(pa.bus) as bus:
         try:
+            if pa.cfg.vehicle.backend == "mavlink":  # the UAVs are MAVLink autopilots (sim.mavlink)
+                from sim.mavlink.server import MavlinkSimServer
+
+                return MavlinkSimServer(pa.cfg, bus).run(stop)
             return SimServer(pa.cfg, bus).run(stop)
         except TimeoutError as exc:
             log.error("giving up at start-up: %s", exc)

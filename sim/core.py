@@ -128,20 +128,7 @@ class Simulator:
         return int(self.world.k - self._cmd_k[i])
 
     def states(self) -> list[DroneState]:
-        x, a = self.world.measured_state, self.world.acc
-        k, t = self.world.k, self.world.t
-        return [
-            DroneState(
-                header=Header(src="sim", seq=k, stamp=t),
-                uav=i,
-                k=k,
-                t=t,
-                pos=tuple(map(float, x[i, :3])),
-                vel=tuple(map(float, x[i, 3:6])),
-                acc=tuple(map(float, a[i])),
-            )
-            for i in range(self.n_uav)
-        ]
+        return drone_states(self.world.measured_state, self.world.acc, self.world.k, self.world.t)
 
     def reject(self, uav: int | None, why: str) -> None:
         """Count a refused command of ``uav`` (None: no valid UAV index); the first per UAV is logged."""
@@ -314,3 +301,20 @@ def _fmt(v: np.ndarray) -> str:
     return (
         "(" + ", ".join(f"{x:.3g}" if math.isfinite(x) else str(x) for x in np.asarray(v, dtype=float)) + ")"
     )
+
+
+def drone_states(x: np.ndarray, acc: np.ndarray, k: int, t: float) -> list[DroneState]:
+    """The sim's ``DroneState`` of every UAV at tick ``k``, time ``t`` [s]: ``x`` (M, 6) pos + vel and
+    ``acc`` (M, 3), world ENU [m, m/s, m/s^2]."""
+    return [
+        DroneState(
+            header=Header(src="sim", seq=k, stamp=t),
+            uav=i,
+            k=k,
+            t=t,
+            pos=tuple(map(float, x[i, :3])),
+            vel=tuple(map(float, x[i, 3:6])),
+            acc=tuple(map(float, acc[i])),
+        )
+        for i in range(x.shape[0])
+    ]

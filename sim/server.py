@@ -36,6 +36,7 @@ from swarmrt import logs
 from swarmrt.bus import Bus
 from swarmrt.clock import Rate
 from swarmrt.config import RunConfig
+from swarmrt.security.src import src_matches
 
 log = logging.getLogger(__name__)
 
@@ -88,7 +89,7 @@ class SimServer:
         clock_pub = bus.publisher(keys.clock(self.swarm), priority="data_high")
         ctrl_pub = bus.publisher(keys.control(self.swarm), block=True)
         report_pub = bus.publisher(keys.sim_report(self.swarm), block=True)
-        cmds = bus.subscribe(keys.all_cmds(self.swarm), Command, capacity=64 * M)
+        cmds = bus.subscribe(keys.all_cmds(self.swarm), Command, capacity=64 * M, check=src_matches)
         agents = bus.liveliness(keys.all_alive(self.swarm, "agent"))
         wait_ready(bus, self.swarm, M, cfg.sim.startup_timeout_s, stop)
         ctrl_pub.put(
@@ -140,7 +141,10 @@ class SimServer:
             sim.clamped,
             sim.rejected,
         )
-        for part in sim_reports(sim, os.getpid(), cmds.decode_errors, self.skipped, cmds.overwritten):
+        if cmds.src_mismatch:
+            log.warning("dropped %d commands whose sender did not match their key", cmds.src_mismatch)
+        for part in sim_reports(sim, os.getpid(), cmds.decode_errors, self.skipped, cmds.overwritten,
+                                cmds.src_mismatch):  # fmt: skip
             report_pub.put(part)
         ctrl_pub.put(
             RunControl(
@@ -214,7 +218,12 @@ def _uavs(tokens: set[str], n_uav: int) -> set[int]:
 
 
 def sim_reports(
-    sim: Simulator, pid: int, decode_errors: int = 0, skipped: int = 0, overwritten: int = 0
+    sim: Simulator,
+    pid: int,
+    decode_errors: int = 0,
+    skipped: int = 0,
+    overwritten: int = 0,
+    src_mismatch: int = 0,
 ) -> list[SimReport]:
     """``sim``'s counters as :class:`SimReport` parts of at most ``SIM_REPORT_PART_UAVS`` UAVs each."""
     uavs = sim.report()
@@ -234,6 +243,7 @@ def sim_reports(
             decode_errors=decode_errors,
             commands_skipped=skipped,
             overwritten=overwritten,
+            src_mismatch_dropped=src_mismatch,
         )
         for n, chunk in enumerate(chunks)
     ]

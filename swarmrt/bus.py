@@ -104,6 +104,12 @@ class BusConfig(BaseModel):
         return cfg
 
 
+def init_zenoh_log(default: str = "warn") -> None:
+    """Send zenoh's own (Rust) log to stderr, filtered by ``$RUST_LOG`` or ``default`` (the secure router:
+    its TLS refusals and ACL decisions exist only there, see :mod:`swarmrt.security.tls`)."""
+    zenoh.init_log_from_env_or(default)
+
+
 def loopback_config(
     port: int, connect_ports: list[int] | tuple[int, ...] = (), *, lease_ms: int | None = None
 ) -> BusConfig:
@@ -153,13 +159,21 @@ class Subscription(Generic[M]):
     """Ring-buffered subscription decoding ``cls`` messages; drain it from the tick loop.
 
     Counters: ``received`` (samples taken off the ring), ``decode_errors`` (malformed, dropped; the last one
-    in ``last_error``), ``overwritten`` (samples lost to a full ring before they were read).
+    in ``last_error``), ``overwritten`` (samples lost to a full ring before they were read), ``src_mismatch``
+    (decoded, but ``check(key, msg)`` said the sender does not match the key: dropped, see
+    :func:`swarmrt.security.src.src_matches`).
     """
 
     def __init__(
-        self, cls: type[M], clock: Clock, capacity: int, wake: threading.Event | None = None
+        self,
+        cls: type[M],
+        clock: Clock,
+        capacity: int,
+        wake: threading.Event | None = None,
+        check: Callable[[str, Any], bool] | None = None,
     ) -> None:
-        self.cls, self._clock = cls, clock
+        self.cls, self._clock, self._check = cls, clock, check
+        self.src_mismatch = 0
         self._ring: deque[Any] = deque(maxlen=capacity)
         self._arrived = threading.Event()
         self._wakes = (self._arrived,) if wake is None else (self._arrived, wake)
@@ -186,14 +200,22 @@ class Subscription(Generic[M]):
 
     def _decode(self, sample: zenoh.Sample) -> tuple[str, M] | None:
         self.received += 1
+        key = str(sample.key_expr)
         try:
-            return str(sample.key_expr), unpack(sample.payload.to_bytes(), self.cls)
+            msg = unpack(sample.payload.to_bytes(), self.cls)
         except DecodeError as e:
             self.decode_errors += 1
             self.last_error = e
             if self.decode_errors == 1:  # the first only; the count is in the metrics
                 log.warning("dropping malformed %s on %s: %s", self.cls.__name__, sample.key_expr, e)
             return None
+        if self._check is not None and not self._check(key, msg):
+            self.src_mismatch += 1
+            if self.src_mismatch == 1:  # the first only; the count is in the metrics
+                log.warning("dropping %s on %s from src %r: the sender does not match the key",
+                            self.cls.__name__, key, getattr(msg.header, "src", "?"))  # fmt: skip
+            return None
+        return key, msg
 
     def drain(self, max_items: int | None = None) -> list[tuple[str, M, float]]:
         """Everything waiting, oldest first, as ``(key, message, t_recv)``; never blocks, never raises.
@@ -365,13 +387,21 @@ class Bus:
         return pub
 
     def subscribe(
-        self, key_expr: str, cls: type[M], *, capacity: int = 64, wake: threading.Event | None = None
+        self,
+        key_expr: str,
+        cls: type[M],
+        *,
+        capacity: int = 64,
+        wake: threading.Event | None = None,
+        check: Callable[[str, Any], bool] | None = None,
     ) -> Subscription[M]:
         """Subscription on ``key_expr`` (may contain ``*``/``**``) decoding ``cls``; keeps ``capacity`` newest.
-        ``wake`` (optional) is set whenever a sample arrives, also for other subscriptions sharing it."""
+        ``wake`` (optional) is set whenever a sample arrives, also for other subscriptions sharing it.
+        ``check(key, msg)`` (optional, e.g. :func:`swarmrt.security.src.src_matches`) drops and counts
+        messages whose sender does not match their key (``Subscription.src_mismatch``)."""
         if capacity < 1:
             raise ValueError(f"capacity must be >= 1, got {capacity}")
-        s = Subscription(cls, self.clock, capacity, wake)
+        s = Subscription(cls, self.clock, capacity, wake, check)
         s._sub = self.session.declare_subscriber(key_expr, s._on_sample)
         return s
 

@@ -3,6 +3,7 @@
 swarmrt demo [--out DIR]                      fly the default 3-UAV triangle with link faults
 swarmrt run CONFIG.yaml [--set k=v ...]       spawn sim + agents + supervisor as OS processes
 swarmrt report RUN_DIR                        rebuild metrics.json and plots of a (partial) run folder
+swarmrt sim --config CONFIG.yaml --standalone   the sim alone as MAVLink autopilots (vehicle.backend: mavlink)
 swarmrt bench nmpc|bus|predict|residual|swarm [--json FILE]   benchmarks (print a table, write JSON)
 swarmrt eval prediction|control|formation|noise|horizon|tsne|faults    the paper's tables and figures; the fault table
 swarmrt train predictor|residual|refiner                        learned models (torch)
@@ -102,6 +103,9 @@ def build_parser() -> argparse.ArgumentParser:
         ("run", "swarmrt.run.launch"),
         ("demo", "swarmrt.run.launch"),
         ("report", "swarmrt.run.rebuild"),
+        ("pki", "swarmrt.security.commands"),
+        ("deploy", "swarmrt.security.commands"),
+        ("sim", "sim.mavlink.standalone"),
     ):
         try:
             m = importlib.import_module(mod)

@@ -4,7 +4,10 @@ Transports, each measured against its own freshly spawned echo process (``python
 --echo NAME``, started with subprocess, never forked without exec):
 
 - ``swarmrt``: our :class:`swarmrt.bus.Bus` (typed publisher + ring-channel Subscription, DroneState
-  messages, pack/unpack and validation included, link emulation off);
+  messages, pack/unpack and validation included, link emulation off), two peers over ``tcp/127.0.0.1``;
+- ``swarmrt-tls``: the same over ``tls/127.0.0.1`` with mutual authentication (a throw-away PKI from
+  :mod:`swarmrt.security.pki`, removed afterwards): the cost of TLS alone, no router and no ACL (the secure
+  run's router hop is a topology cost, not TLS's); ``ratio_tls_vs_tcp_50hz`` is its median over ``swarmrt``'s;
 - ``zenoh``: raw zenoh on the same session setup and QoS (express), bytes of the same size;
 - ``udp``: a plain UDP socket with a blocking receive, the floor.
 
@@ -24,10 +27,12 @@ import contextlib
 import json
 import os
 import select
+import shutil
 import socket
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -35,10 +40,12 @@ from typing import Any
 import numpy as np
 
 from bus_schemas import DroneState, Header, Sequencer, keys, pack
-from swarmrt.bus import Bus, Publisher, ZError, loopback_config
+from swarmrt.bus import Bus, BusConfig, Publisher, ZError, loopback_config
+from swarmrt.security import pki
+from swarmrt.security.tls import peer_config, write_config
 
 PING, PONG, FLOOD, FIN, REPORT, STOP = range(6)
-TRANSPORTS = ("swarmrt", "zenoh", "udp")
+TRANSPORTS = ("swarmrt", "swarmrt-tls", "zenoh", "udp")
 _FMT = struct.Struct("<Bqdd")  # kind, seq, a (send stamp), b (receive stamp / second value)
 _CAP = 1024
 _SPIN_S = 0.002  # the sender waits for echoes busy-polling for 2 ms (echo processes block in recv)
@@ -145,7 +152,24 @@ def _endpoint(name: str, bus: Bus | None, port: int, peer: int, parent: bool) ->
     assert bus is not None
     ping, pong = keys.bench(_SWARM, f"{name}-ping"), keys.bench(_SWARM, f"{name}-pong")
     tx, rx = (ping, pong) if parent else (pong, ping)
-    return _Swarmrt(bus, tx, rx) if name == "swarmrt" else _Zenoh(bus, tx, rx, size)
+    return _Swarmrt(bus, tx, rx) if name.startswith("swarmrt") else _Zenoh(bus, tx, rx, size)
+
+
+def make_bench_pki(directory: Path) -> None:
+    """CA and the two bench identities (``bench-a`` listens on 127.0.0.1, ``bench-b`` connects)."""
+    pki.init_ca(directory)
+    for name in ("bench-a", "bench-b"):
+        pki.issue(directory, name, "sim", sans=("127.0.0.1",))
+
+
+def _bus_config(name: str, port: int, connect: list[int], pki_dir: str | None) -> BusConfig:
+    """Peer on loopback: tcp for ``swarmrt``/``zenoh``, mTLS with ``pki_dir``'s certificates for ``swarmrt-tls``."""
+    if name != "swarmrt-tls":
+        return loopback_config(port, connect)
+    assert pki_dir is not None
+    me = "bench-b" if connect else "bench-a"
+    tree = peer_config(Path(pki_dir), me, [f"tls/127.0.0.1:{port}"], [f"tls/127.0.0.1:{p}" for p in connect])
+    return BusConfig(config_file=str(write_config(Path(pki_dir) / f"{me}-{port}.json5", tree)))
 
 
 def _free_port() -> int:
@@ -159,8 +183,9 @@ def _echo_main(argv: list[str]) -> int:
     ap.add_argument("--echo", choices=TRANSPORTS, required=True)
     ap.add_argument("--port", type=int, required=True)
     ap.add_argument("--connect", type=int, required=True)
+    ap.add_argument("--pki", default=None, help="swarmrt-tls: the bench PKI folder")
     a = ap.parse_args(argv)
-    bus = None if a.echo == "udp" else Bus(loopback_config(a.port, [a.connect])).open()
+    bus = None if a.echo == "udp" else Bus(_bus_config(a.echo, a.port, [a.connect], a.pki)).open()
     try:
         ep = _endpoint(a.echo, bus, a.port, a.connect, parent=False)
         if bus is not None and not ep.matcher.wait_matching(20.0):
@@ -189,7 +214,10 @@ class _Pair:
 
     def __init__(self, name: str) -> None:
         self.name, self.port, self.peer = name, _free_port(), _free_port()
-        self.bus = None if name == "udp" else Bus(loopback_config(self.port)).open()
+        self.pki = tempfile.mkdtemp(prefix="swarmrt-bench-pki-") if name == "swarmrt-tls" else None
+        if self.pki is not None:
+            make_bench_pki(Path(self.pki))
+        self.bus = None if name == "udp" else Bus(_bus_config(name, self.port, [], self.pki)).open()
         self.child: subprocess.Popen[bytes] | None = None
 
     def __enter__(self) -> Any:
@@ -206,6 +234,7 @@ class _Pair:
                     str(self.peer),
                     "--connect",
                     str(self.port),
+                    *(["--pki", self.pki] if self.pki else []),
                 ],
                 stdout=subprocess.PIPE,
             )
@@ -237,6 +266,8 @@ class _Pair:
             ep.sock.close()
         if self.bus is not None:
             self.bus.close()
+        if self.pki is not None:
+            shutil.rmtree(self.pki, ignore_errors=True)
 
 
 def _sleep_until(t: float) -> None:
@@ -324,9 +355,12 @@ def measure(transports: list[str], samples: int, max_samples: int, flood: int, r
     ours, raw = med.get(("swarmrt", int(rate), "oneway_ms")), med.get(("zenoh", int(rate), "oneway_ms"))
     ours_b, raw_b = (med.get((n, int(rate), "oneway_incl_build_ms")) for n in ("swarmrt", "zenoh"))
     ratio = ours / raw if ours is not None and raw else None
+    tls = med.get(("swarmrt-tls", int(rate), "oneway_ms"))
+    ratio_tls = tls / ours if tls is not None and ours else None
     return {
         "transports": rows,
         "ratio_swarmrt_vs_zenoh_50hz": ratio,
+        "ratio_tls_vs_tcp_50hz": ratio_tls,
         "payload_bytes": _payload_bytes(),
         "ratio_incl_build_50hz": ours_b / raw_b if ours_b is not None and raw_b else None,
         "method": "one-way = receiver CLOCK_MONOTONIC stamp after decode - sender stamp just before put() "
@@ -335,6 +369,8 @@ def measure(transports: list[str], samples: int, max_samples: int, flood: int, r
             "swarmrt_50hz_median_ms": 0.5,
             "ratio_vs_zenoh": 1.5,
             "met": bool(ours is not None and ours <= 0.5 and ratio is not None and ratio <= 1.5),
+            "ratio_tls_vs_tcp": 1.3,
+            "tls_met": None if ratio_tls is None else bool(ratio_tls <= 1.3),
         },
     }
 
@@ -359,6 +395,9 @@ def _print_table(rep: dict[str, Any]) -> None:
         else "ratio: n/a"
     )
     print("targets (median <= 0.5 ms, ratio <= 1.5):", "met" if rep["targets"]["met"] else "MISSED")
+    if rep["ratio_tls_vs_tcp_50hz"] is not None:
+        print(f"swarmrt-tls/swarmrt median ratio at 50 Hz: {rep['ratio_tls_vs_tcp_50hz']:.2f} (target <= 1.3: "
+              f"{'met' if rep['targets']['tls_met'] else 'MISSED'})")  # fmt: skip
 
 
 def _finite(obj: Any) -> Any:
@@ -386,7 +425,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-samples", type=int, default=5000, help="back-to-back ping-pongs per transport")
     parser.add_argument("--flood", type=int, default=20000, help="messages in the throughput flood")
     parser.add_argument("--rate", type=float, default=50.0, help="paced rate [Hz]")
-    parser.add_argument("--transports", default=",".join(TRANSPORTS), help="comma list of swarmrt,zenoh,udp")
+    parser.add_argument(
+        "--transports", default=",".join(TRANSPORTS), help=f"comma list of {','.join(TRANSPORTS)}"
+    )
     parser.add_argument("--check", action="store_true", help="exit 1 if the latency targets are missed")
 
 

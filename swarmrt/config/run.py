@@ -17,6 +17,8 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from swarmrt.config.disturbances import DisturbanceConfig
+from swarmrt.config.security import SecuritySection
+from swarmrt.config.vehicle import VehicleSection
 from swarmrt.linkemu import LinkConfig
 from swarmrt.nmpc.config import NmpcConfig
 from swarmrt.residual import NO_CHECKPOINT, shipped_checkpoint
@@ -145,6 +147,13 @@ class SupervisorConfig(_Strict):
     degraded_formation_rmse_m: float = Field(
         0.10, gt=0, description="verdict 'degraded' when the formation RMSE is above this [m]"
     )
+    mcap: bool = Field(
+        True, description="record run.mcap (Foxglove schemas + the wire messages; swarmrt.run.mcaplog)"
+    )
+    live_port: int | None = Field(
+        None, ge=0, le=65535, description="serve run.mcap's channels live (Foxglove WebSocket) on this port"
+    )
+    live_host: str = Field("127.0.0.1", description="the live view's bind address (loopback by default)")
 
 
 class BusSection(_Strict):
@@ -183,6 +192,8 @@ class RunConfig(_Strict):
     links: LinkConfig = LinkConfig()
     bus: BusSection = BusSection()
     launch: LaunchSection = LaunchSection()
+    security: SecuritySection = SecuritySection()
+    vehicle: VehicleSection = VehicleSection()
 
     @model_validator(mode="after")
     def _separation_margins(self) -> RunConfig:

@@ -37,6 +37,9 @@ from swarmrt.fileio import atomic_write_text
 from swarmrt.residual import NO_CHECKPOINT
 from swarmrt.run.report import EXIT_CODES
 from swarmrt.runcontrol import SIM_PID_ENV
+from swarmrt.security.launching import finish_security, start_router, stop_router
+from swarmrt.security.pki import PkiError
+from swarmrt.security.tls import SecureRun
 
 log = logging.getLogger(__name__)
 EXIT_HELP = (
@@ -68,10 +71,11 @@ class Placement:
     prefix: tuple[str, ...] = ()
 
 
-def free_ports(n: int) -> list[int]:
+def free_ports(n: int, udp: bool = False) -> list[int]:
+    """``n`` distinct loopback ports free now (TCP, or UDP with ``udp``), held together while drawn."""
     socks, ports = [], []
     for _ in range(n):
-        s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM if udp else socket.SOCK_STREAM)
         s.bind(("127.0.0.1", 0))
         socks.append(s)
         ports.append(s.getsockname()[1])
@@ -104,6 +108,7 @@ class Launcher:
         self.placement = dict(placement or {})  # child name -> Placement (default: loopback, no prefix)
         self.children: list[Child] = []
         self.ports: dict[str, int] = {}  # child name -> its listen port
+        self.secure: SecureRun | None = None  # security.enabled: the router and each child's TLS config
 
     def _where(self, name: str) -> Placement:
         return self.placement.get(name, Placement())
@@ -121,8 +126,11 @@ class Launcher:
         """Start child ``name`` listening on ``port`` and connecting to the children named in ``earlier``."""
         where = self._where(name)
         boot = [*where.prefix, sys.executable, "-m", "swarmrt.run._boot", str(os.getpid()), module]
-        cmd = [*boot, "--config", str(cfg_path), "--listen", f"tcp/{where.host}:{port}"]
-        for other in earlier:
+        if self.secure is not None:  # a client of the TLS router with its own certificate: no listener
+            cmd = [*boot, "--config", str(cfg_path), "--zenoh-config", str(self.secure.files[name])]
+        else:
+            cmd = [*boot, "--config", str(cfg_path), "--listen", f"tcp/{where.host}:{port}"]
+        for other in earlier if self.secure is None else []:
             cmd += ["--connect", f"tcp/{self._where(other).host}:{self.ports[other]}"]
         cmd += [*extra, "--log-level", self.log_level]
         self.ports[name] = port
@@ -131,10 +139,12 @@ class Launcher:
         self.children.append(Child(name, role, proc, log_path, cmd))
         log.debug("started %s (pid %d): %s", name, proc.pid, " ".join(cmd))
 
-    def _popen(self, cmd: list[str], log_path: Path) -> subprocess.Popen:
+    def _popen(
+        self, cmd: list[str], log_path: Path, env_extra: dict[str, str] | None = None
+    ) -> subprocess.Popen:
         """Start ``cmd`` with stdout and stderr to ``log_path`` (truncated); a process started while the sim
         runs is told its pid (whose RunControl to obey)."""
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        env = dict(os.environ, PYTHONUNBUFFERED="1", **(env_extra or {}))
         sim = next((c for c in self.children if c.role == "sim" and c.proc.poll() is None), None)
         if sim is not None:
             env[SIM_PID_ENV] = str(sim.proc.pid)
@@ -156,6 +166,12 @@ class Launcher:
         cfg_path = self.out / "config.yaml"
         atomic_write_text(cfg_path, dump_config(cfg))
         M = cfg.n_uav
+        if cfg.security.enabled:
+            sec = cfg.security
+            self.secure = SecureRun(cfg.swarm, M, sec.pki_dir, sec.router_listen, self.out)
+            self.children.append(
+                Child("router", "router", *start_router(self, self.secure, sec.count_denied))
+            )
         ports = (
             list(range(cfg.bus.base_port, cfg.bus.base_port + M + 2))
             if cfg.bus.base_port
@@ -256,6 +272,9 @@ class Launcher:
                     )
                     self.stop()
                     return 1
+            if self.secure is not None and running == 1 and self.children[0].proc.poll() is None:
+                stop_router(self.children[0])  # everyone else exited 0: the router's work is done
+                continue
             if running == 0:
                 log.debug("all %d processes exited 0", len(self.children))
                 return 0
@@ -331,6 +350,12 @@ def run(cfg: RunConfig, out: Path, log_level: str | None = None) -> int:
             flush=True,
         )
         rc = launcher.wait()
+        if launcher.secure is not None:
+            finish_security(out, cfg.security.count_denied)
+    except (RuntimeError, PkiError) as exc:  # the secure run's PKI (exit 2) or router (exit 1) failed
+        print(f"swarmrt: {exc}", file=sys.stderr)
+        launcher.stop()
+        return 2 if isinstance(exc, PkiError) else 1
     except KeyboardInterrupt:
         log.warning("interrupted, stopping all processes")
         launcher.stop()
@@ -391,7 +416,7 @@ def _default_out(name: str) -> Path:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     try:
-        cfg = load_config(args.config, args.set)
+        cfg = load_config(args.config, [*args.set, *_mcap_set(args)])
     except ConfigError as exc:
         print(f"swarmrt: config error: {exc}", file=sys.stderr)
         return 2
@@ -400,11 +425,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     try:
-        cfg = load_config(None, args.set, preset="demo")
+        cfg = load_config(None, [*args.set, *_mcap_set(args)], preset="demo")
     except ConfigError as exc:
         print(f"swarmrt: config error: {exc}", file=sys.stderr)
         return 2
     return run(cfg, args.out or _default_out("demo"), getattr(args, "log_level", None))
+
+
+def _mcap_set(args: argparse.Namespace) -> list[str]:
+    """``--no-mcap`` and ``--live [PORT]`` as the config overrides they stand for."""
+    out = ["supervisor.mcap=false"] if getattr(args, "no_mcap", False) else []
+    live = getattr(args, "live", None)
+    return out + ([f"supervisor.live_port={live}"] if live is not None else [])
+
+
+def _add_mcap_flag(p) -> None:
+    p.add_argument("--no-mcap", action="store_true",
+                   help="do not record run.mcap (same as --set supervisor.mcap=false)")  # fmt: skip
+    p.add_argument("--live", nargs="?", type=int, const=8765, default=None, metavar="PORT",
+                   help="serve the run live over the Foxglove WebSocket protocol on 127.0.0.1:PORT (default "
+                   "8765; open it in Foxglove: ws://127.0.0.1:PORT)")  # fmt: skip
 
 
 def add_run_parser(sub) -> None:
@@ -424,6 +464,7 @@ def add_run_parser(sub) -> None:
         help="override a config key, e.g. --set links.default.loss=0.2 (repeatable)",
     )
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<time>-<config>)")
+    _add_mcap_flag(p)
     logs.add_argument(p, default=argparse.SUPPRESS)  # also passed on to every child
     p.set_defaults(func=_cmd_run)
 
@@ -439,5 +480,6 @@ def add_demo_parser(sub) -> None:
     )
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     p.add_argument("--out", type=Path, default=None, help="run folder (default runs/<time>-demo)")
+    _add_mcap_flag(p)
     logs.add_argument(p, default=argparse.SUPPRESS)  # also passed on to every child
     p.set_defaults(func=_cmd_demo)

@@ -1,4 +1,4 @@
-"""``swarmrt report RUN_DIR``: rebuild ``metrics.json`` and the plots of a run folder from its ``ticks.csv``
+"""``swarmrt report RUN_DIR [--html]``: rebuild ``metrics.json`` and the plots of a run folder from its ``ticks.csv``
 and ``config.yaml`` (the launcher writes both), e.g. after the supervisor or the launcher was killed.
 
 What the supervisor checkpointed last (its ``metrics.json``: the agents' final reports, link counters, the
@@ -7,6 +7,7 @@ sim's section, liveliness events) is kept; the formation, tracking and separatio
 dropped). A checkpoint that still says ``running`` while its supervisor process is gone becomes
 ``aborted``. The command prints what it rebuilt and what is missing (ticks, final reports, the end of the
 run), and exits 0 when it could rebuild, 2 when the folder has no ``ticks.csv`` or ``config.yaml``.
+``--html`` also writes ``report.html`` (:mod:`swarmrt.run.html_report`).
 """
 
 from __future__ import annotations
@@ -136,6 +137,8 @@ def add_report_parser(sub) -> None:
     )
     p.add_argument("run_dir", type=Path, help="run folder (with ticks.csv and config.yaml)")
     p.add_argument("--no-plots", action="store_true", help="metrics.json only")
+    p.add_argument("--html", action="store_true",
+                   help="also write RUN_DIR/report.html: one self-contained page (verdict, tables, plots, events)")  # fmt: skip
     p.set_defaults(func=_cmd_report)
 
 
@@ -157,4 +160,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
         print(f"swarmrt report: missing: {line}")
     print(f"swarmrt report: verdict {m['verdict']}: {m['verdict_reason']}")
     print(f"swarmrt report: {os.fspath(args.run_dir / METRICS_JSON)}")
+    if args.html:
+        from swarmrt.run.html_report import write_html_report  # matplotlib and mcap only for the page
+
+        print(f"swarmrt report: {os.fspath(write_html_report(args.run_dir))}")
     return 0

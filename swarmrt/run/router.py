@@ -7,6 +7,11 @@ line; ``--log-level``), and runs until SIGINT/SIGTERM, then closes the session a
 
 ``--listen tcp/127.0.0.1:PORT`` (repeatable) opens a router on those endpoints without a file (tests); with
 both, the file is the base and ``--listen`` replaces its ``listen/endpoints``.
+
+zenoh's own log goes to stderr too (``$RUST_LOG``, default ``warn``): a refused TLS handshake is only there.
+
+For ``swarmrt run`` with ``security.enabled`` the launcher starts this router first and reads its log
+(:mod:`swarmrt.security.launching`, which loads no zenoh into the launcher).
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import time
 
 from bus_schemas import keys
 from swarmrt import logs
-from swarmrt.bus import Bus, BusConfig
+from swarmrt.bus import Bus, BusConfig, init_zenoh_log
 from swarmrt.procargs import Stop
 
 log = logging.getLogger("swarmrt.run.router")  # not __name__: it runs as __main__
@@ -61,6 +66,7 @@ if __name__ == "__main__":
     logs.add_argument(parser)
     ns = parser.parse_args()
     logs.setup(ns.log_level, role="router")
+    init_zenoh_log("warn")
     try:
         cfg = router_config(ns.zenoh_config, ns.listen)
         keys.swarm_prefix(ns.swarm)

@@ -8,6 +8,9 @@ status line, and records the run folder *while the run goes*, so a killed superv
 * both periods count in wall time and in sim time, whichever comes first (lockstep can run 10x faster
   than the wall clock), so the loss is bounded on both clocks;
 * the plots at the end (``swarmrt report RUN_DIR`` rebuilds them for a partial run).
+* ``run.mcap`` (``supervisor.mcap``, :mod:`swarmrt.run.mcaplog`): poses, plans, links, metrics, logs and the
+  wire messages, chunks flushed with ``ticks.csv``; the same channels live over the Foxglove WebSocket
+  protocol with ``supervisor.live_port`` (:mod:`swarmrt.run.live`).
 
 Started on a folder that already has a ``ticks.csv`` (a restarted supervisor, same ``--out``), it resumes:
 appends after the recorded ticks, and the metrics cover all of them.
@@ -37,8 +40,11 @@ from bus_schemas import (
     AgentReport,
     AgentStatus,
     DroneState,
+    EStop,
     FormationMetrics,
     Header,
+    ModeRequest,
+    PlanBroadcast,
     RunControl,
     SimReport,
     keys,
@@ -48,10 +54,12 @@ from swarmrt.bus import Bus
 from swarmrt.config import RunConfig, dump_config
 from swarmrt.fileio import atomic_write_json, atomic_write_text
 from swarmrt.procargs import ProcessArgs, Stop, add_common, die_with_parent, resolve
+from swarmrt.run.mcaplog import McapLog, next_path
 from swarmrt.run.recorder import Recorder
 from swarmrt.run.report import assemble, gaps, judge
 from swarmrt.run.runlog import METRICS_JSON, write_run_folder
 from swarmrt.runcontrol import ControlSource, trusted_control
+from swarmrt.security.src import src_matches
 
 log = logging.getLogger("swarmrt.run.supervisor")  # not __name__: it runs as __main__
 ALIVE_EVERY_S = 0.005  # liveliness is looked at this often (wall; a drain of its ring, cheap)
@@ -72,6 +80,7 @@ class Supervisor:
             sim = [p for p in self.previous.get("processes", []) if p.get("role") == "sim"]
             self.ctrl.pid = sim[0]["pid"] if sim else None
         self.rec = Recorder(cfg, self.out, self.scenario)
+        self.mcap = self._mcap(cfg)
         if not (self.out / "config.yaml").exists():  # started by hand: what `swarmrt report` rebuilds from
             atomic_write_text(self.out / "config.yaml", dump_config(cfg))
         self.sim_pid: int | None = self.ctrl.pid
@@ -80,11 +89,23 @@ class Supervisor:
         self.sim_alive = False
         self._tokens: set[str] = set()  # the live tokens' keys last looked at
         self.decode_errors = 0
+        self.src_mismatch = 0  # messages whose header.src did not match their key (all its subscriptions)
         self.overwritten = 0  # samples lost to full receive rings (all its subscriptions)
         self.wall0 = time.monotonic()
         self.done_at: float | None = None
         self.done_k = -1  # the tick the sim's 'done' named (K: it ran to the end; less: it was stopped)
         self.wall_s: float | None = None
+
+    def _mcap(self, cfg: RunConfig) -> McapLog | None:
+        """run.mcap (``supervisor.mcap``) and the live view (``supervisor.live_port``), or None for neither."""
+        sc, live = cfg.supervisor, None
+        if sc.live_port is not None:
+            from swarmrt.run.live import LiveView  # foxglove-sdk only for a live view
+
+            live = LiveView(sc.live_host, sc.live_port)
+        if not sc.mcap and live is None:
+            return None
+        return McapLog(next_path(self.out) if sc.mcap else None, cfg, self.scenario, live=live)
 
     # compatibility with callers that set the arrays directly (tests)
     @property
@@ -105,14 +126,24 @@ class Supervisor:
     def run(self, stop=None) -> int:
         bus, sw, sc = self.bus, self.cfg.swarm, self.cfg.supervisor
         arrived = threading.Event()  # any subscription's sample wakes the loop: no polling
-        states = bus.subscribe(keys.all_states(sw), DroneState, capacity=64 * self.M, wake=arrived)
-        status = bus.subscribe(keys.all_statuses(sw), AgentStatus, capacity=16 * self.M, wake=arrived)
-        reports = bus.subscribe(keys.all_reports(sw), AgentReport, capacity=2 * self.M, wake=arrived)
-        control = bus.subscribe(keys.control(sw), RunControl, capacity=8, wake=arrived)
-        sim_report = bus.subscribe(keys.sim_report(sw), SimReport, capacity=256, wake=arrived)
+        chk = src_matches  # header.src must match the key: mismatches dropped and counted
+        states = bus.subscribe(keys.all_states(sw), DroneState, capacity=64 * self.M, wake=arrived, check=chk)
+        status = bus.subscribe(
+            keys.all_statuses(sw), AgentStatus, capacity=16 * self.M, wake=arrived, check=chk
+        )
+        reports = bus.subscribe(
+            keys.all_reports(sw), AgentReport, capacity=2 * self.M, wake=arrived, check=chk
+        )
+        control = bus.subscribe(keys.control(sw), RunControl, capacity=8, wake=arrived, check=chk)
+        sim_report = bus.subscribe(keys.sim_report(sw), SimReport, capacity=256, wake=arrived, check=chk)
         metrics_pub = bus.publisher(keys.metrics(sw))
         tokens = bus.liveliness(keys.all_alive(sw))
         subs = [states, status, reports, control, sim_report]
+        mc = self.mcap  # run.mcap: these only for it (not waking the loop), every message on its channel
+        if mc is not None:
+            plans = bus.subscribe(keys.all_plans(sw), PlanBroadcast, capacity=16 * self.M, check=chk)
+            requests = [bus.subscribe(keys.mode(sw), ModeRequest, capacity=64, check=chk),
+                        bus.subscribe(keys.estop(sw), EStop, capacity=64)]  # fmt: skip
         token = bus.declare_token(keys.alive(sw, "supervisor", "supervisor"))
         ready = bus.declare_token(keys.alive(sw, "ready", "supervisor"))
         live = self.rec.live
@@ -128,19 +159,33 @@ class Supervisor:
         )  # fmt: skip
         while not (stop is not None and stop.requested):
             arrived.clear()  # before the drains: a sample arriving during them sets it again
-            for _, s, _ in states.drain():
+            for key, s, _ in states.drain():
                 self.rec.add(s.k, s.uav, s.t, s.pos)
+                if mc is not None:
+                    mc.state(key, s)
             if self.rec.advance():
                 logs.set_sim_time(live.t)
-            for _, st, _ in status.drain():
+                if mc is not None:
+                    mc.tick(live.t, self.rec.pos[self.rec.next_k - 1], live.snapshot())
+            for key, st, _ in status.drain():
                 self._on_status(st)
-            for _, r, _ in reports.drain():
+                if mc is not None:
+                    mc.status(key, st)
+            for key, r, _ in reports.drain():
                 if 0 <= r.uav < self.M:
                     self.reports[r.uav] = r
-            for _, c, _ in control.drain():
+                if mc is not None:
+                    mc.wire(key, r)
+            for key, c, _ in control.drain():
                 self._control(c)
-            for _, sr, _ in sim_report.drain():
+                if mc is not None:
+                    mc.control(key, c)
+            for key, sr, _ in sim_report.drain():
                 self.sim_report[sr.part] = sr
+                if mc is not None:
+                    mc.sim_report(key, sr)
+            if mc is not None:
+                self._record_mcap(mc, plans, requests)
             now = time.monotonic()
             if now >= next_alive or (now >= next_print and live.ticks):  # fresh before a status line
                 next_alive = now + ALIVE_EVERY_S
@@ -157,6 +202,8 @@ class Supervisor:
                 sync = now >= next_flush  # fsync on the wall-clock cadence only
                 next_flush, sim_flush = (now + sc.flush_every_s if sync else next_flush), t_sim
                 self.rec.flush(sync)
+                if mc is not None:
+                    mc.flush(sync)
             if now >= next_ckpt or t_sim - sim_ckpt >= sc.checkpoint_every_s:
                 next_ckpt, sim_ckpt = now + sc.checkpoint_every_s, t_sim
                 self._tally(subs)
@@ -179,11 +226,17 @@ class Supervisor:
             log.warning("stop requested (signal): writing what arrived so far")
         if stop is not None and hasattr(stop, "disarm"):
             stop.disarm()  # the loop has ended: finish writing, however long the plots take
-        for _, s, _ in states.drain():
+        for key, s, _ in states.drain():
             self.rec.add(s.k, s.uav, s.t, s.pos)
+            if mc is not None:
+                mc.state(key, s)
         self.rec.advance(final=True)
-        for _, sr, _ in sim_report.drain():
+        for key, sr, _ in sim_report.drain():
             self.sim_report[sr.part] = sr
+            if mc is not None:
+                mc.sim_report(key, sr)
+        if mc is not None:
+            self._record_mcap(mc, plans, requests)
         self._tally(subs)
         rc = self._write(self.decode_errors, self._wall())
         ready.undeclare()
@@ -192,10 +245,20 @@ class Supervisor:
         log.info("shutting down (exit %d)", rc)
         return rc
 
+    def _record_mcap(self, mc: McapLog, plans, requests) -> None:
+        """Into run.mcap: the plans and mode requests / e-stops waiting, and the new liveliness events."""
+        for key, p, _ in plans.drain():
+            mc.plan(key, p)
+        for sub in requests:
+            for key, r, _ in sub.drain():
+                mc.request(key, r)
+        mc.events(self.events)
+
     def _tally(self, subs) -> None:
         """Its subscriptions' counters: malformed samples dropped, samples lost to full rings."""
         self.decode_errors = sum(s.decode_errors for s in subs)
         self.overwritten = sum(s.overwritten for s in subs)
+        self.src_mismatch = sum(s.src_mismatch for s in subs)
 
     def _on_status(self, st: AgentStatus) -> None:
         """Keeps each agent's newest heartbeat; logs (and records as an event) an agent losing its vehicle."""
@@ -336,9 +399,21 @@ class Supervisor:
                 "control_rejected_reasons": list(self.ctrl.reasons),
                 "supervisor_restarts": restarts,
                 "supervisor_bus_overwritten": self.overwritten,
+                "security": self._security(),
             },
         )
         return judge(m, self.cfg)
+
+    def _security(self) -> dict:
+        """``metrics.json``'s ``security``: whether the bus ran over mTLS with the router's ACL (from the
+        config), and ``src_mismatch_dropped``, messages dropped because ``header.src`` did not match their key,
+        summed over this supervisor, the sim's report and the agents' reports that arrived. The launcher adds
+        the router's ``refused_links`` and ``denied_messages`` at the end of a secure run."""
+        sim = self.sim_report.get(0)
+        drops = self.src_mismatch + (sim.src_mismatch_dropped if sim is not None else 0)
+        drops += sum(r.src_mismatch_dropped for r in self.reports.values())
+        on = self.cfg.security.enabled
+        return {"tls": on, "acl": on, "src_mismatch_dropped": drops}
 
     def _checkpoint(self, status: str) -> dict:
         m = self._metrics(status, self.decode_errors, self._wall())
@@ -350,6 +425,10 @@ class Supervisor:
         exit code (4: incomplete)."""
         self.rec.close()
         metrics = self._metrics(self._status(), decode_errors, wall_s)
+        if self.mcap is not None:
+            self.mcap.close(metrics)
+            n = sum(self.mcap.counts.values())
+            log.info("recorded %d messages (%s)", n, self.mcap.path or "live view only")
         t, pos, ref = self.rec.arrays()
         write_run_folder(
             self.out,

@@ -41,7 +41,8 @@ included) ``decode_errors <= invalid sent <= decode_errors + overwritten``.
 
 **Absurd command** (:func:`absurd_row`). Every ``KICK_EVERY`` ticks from ``KICK_FROM`` until
 ``KICK_STOP_S`` before the end, on receiving UAV ``VICTIM``'s state of tick k the outside session publishes
-at once a schema-valid ``Command`` for tick k (force [N] ENU cycling through ``ABSURD_FORCES``: +-1e308 on
+at once a schema-valid ``Command`` for tick k, signed ``uav<VICTIM>`` as its agent would (plain TCP, no ACL:
+a wrong ``src`` is dropped by the sim's source check before any clamp) (force [N] ENU cycling through ``ABSURD_FORCES``: +-1e308 on
 every axis, the largest float on x, -1e308 on y). Realtime keeps the first command of a tick and skips later
 ones of the same tick, so when it beats the agent's it is the one the sim applies. Applied: the next state's
 mean acceleration [m/s^2] is within ``ACC_TOL`` of ``clamp_force(f)`` (:mod:`sim.limits`) / true mass - g
@@ -330,7 +331,9 @@ def _kick(session: zenoh.Session, launcher: Launcher, cfg: RunConfig) -> dict:
             pub.put(
                 pack(
                     Command(
-                        header=Header(src="intruder", seq=len(kicks), stamp=st.t),
+                        # src as the victim's agent: the sim drops a command whose src does not match its
+                        # key (swarmrt.security.src); this row tests the clamp, the secure run the ACL
+                        header=Header(src=f"uav{VICTIM}", seq=len(kicks), stamp=st.t),
                         uav=VICTIM,
                         k=st.k,
                         t=st.t,

@@ -1,0 +1,346 @@
+"""A flight controller over MAVLink (pymavlink) as a :class:`~agents.vehicle.Vehicle`: PX4 offboard, ArduPilot GUIDED.
+
+The agent is the onboard computer: system id = the vehicle's, component 191, a 1 Hz HEARTBEAT as
+``MAV_TYPE_ONBOARD_CONTROLLER``. One connection URL (pymavlink's: ``udpin:127.0.0.1:14540``, ``/dev/ttyACM0``).
+
+Threads. A receiver thread drains the link all the time and keeps only the newest of each message (pymavlink's
+``recv_match`` returns the *oldest* buffered message: a loop that reads one per tick controls from states
+seconds old); :meth:`state` hands out the newest ``LOCAL_POSITION_NED`` and counts the ones it never handed
+out (``stats.skipped``). A service thread (10 Hz) sends the heartbeat and runs the start-up: once the
+autopilot's heartbeat is seen it asks for LOCAL_POSITION_NED at ``rate_hz`` (>= 20 Hz), ATTITUDE, SYS_STATUS
+and EXTENDED_SYS_STATE (``SET_MESSAGE_INTERVAL``, re-sent until ACKed), requests AUTOPILOT_VERSION (its
+capability bits decide the parameter encoding: PX4 bytewise, ArduPilot C-cast) and then reads
+``COM_OF_LOSS_T`` and ``COM_OBL_RC_ACT`` (PX4; ``vehicle.params``).
+
+Modes: the autopilot's heartbeat says which (``MAV_AUTOPILOT_PX4``, or ``GENERIC`` from a MAVSDK-based
+autopilot: PX4 modes, decoded here: main mode = bits 16-23, sub mode = bits 24-31; ``ARDUPILOTMEGA``: copter
+mode numbers). ``request_mode("offboard")`` sends ``DO_SET_MODE(1, 6, 0)`` on PX4 only after setpoints have
+streamed for ``prestream_s`` (1 s: PX4 refuses OFFBOARD without a recent setpoint), returning False before
+that while the caller keeps streaming and asking; on ArduPilot ``DO_SET_MODE(1, 4)`` (GUIDED) at once, and
+:meth:`MavlinkVehicle.takeoff` before setpoints fly (GUIDED ignores them on the ground). Requests are
+re-sent at most every 0.5 s; each returns True once the heartbeat shows the mode (or its ACK accepted it).
+
+Setpoints: ``SET_POSITION_TARGET_LOCAL_NED`` in ``MAV_FRAME_LOCAL_NED``, position + velocity + acceleration
+(``type_mask`` 3072: yaw and yaw rate ignored; never the force bit), re-sent every tick (ArduPilot drops
+velocity / acceleration targets older than 3 s).
+
+Frames: every autopilot's LOCAL_NED has its own origin (where its EKF started). ``origin`` (3,) is that
+origin in the swarm's common world ENU frame [m] (per-drone config): ``pos_enu = origin + ned_to_enu(p_ned)``
+and back. Velocities and accelerations only rotate. ``acc`` of a state is zeros (LOCAL_POSITION_NED has none).
+Times: ``VehicleState.t`` is the arrival time on ``clock`` (default: seconds since the vehicle was made).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from agents.vehicle import Setpoint, VehicleMode, VehicleState, VehicleStats
+from swarmrt.frames import enu_to_ned, ned_to_enu
+from swarmrt.mavlink_codec import decode as decode_param
+from swarmrt.mavlink_codec import px4_decode_mode as px4_mode
+
+log = logging.getLogger(__name__)
+
+COMPID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
+TYPE_MASK = 3072  # position + velocity + acceleration; yaw (1024) and yaw rate (2048) ignored
+PX4_MODES = {"offboard": (6, 0), "hold": (4, 3), "land": (4, 6)}  # (main, sub)
+APM_MODES = {"offboard": 4, "hold": 5, "land": 9}  # GUIDED, LOITER, LAND
+STREAMS = ("LOCAL_POSITION_NED", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE")
+
+
+class MavlinkVehicle:
+    """The autopilot of system ``sysid`` on ``url``; ``origin`` its LOCAL_NED origin in world ENU (3,) [m].
+
+    ``rate_hz``: LOCAL_POSITION_NED rate asked for; ``heartbeat_timeout_s``: ``link_up`` is False once the
+    autopilot's heartbeat is older; ``lost_after_s``: ``health`` "lost" once the newest position is older.
+    """
+
+    def __init__(
+        self,
+        url: str,
+        sysid: int,
+        origin: np.ndarray | tuple[float, float, float] = (0.0, 0.0, 0.0),
+        *,
+        rate_hz: float = 50.0,
+        prestream_s: float = 1.0,
+        heartbeat_timeout_s: float = 2.0,
+        lost_after_s: float = 0.5,
+        clock: Callable[[], float] | None = None,
+    ) -> None:
+        if rate_hz < 20:
+            raise ValueError(f"LOCAL_POSITION_NED rate must be >= 20 Hz, got {rate_hz}")
+        self.sysid, self.origin = int(sysid), np.array(origin, dtype=float)
+        self.rate_hz, self.prestream_s = float(rate_hz), float(prestream_s)
+        self.hb_timeout, self.lost_after = float(heartbeat_timeout_s), float(lost_after_s)
+        t0 = time.monotonic()
+        self.clock = clock or (lambda: time.monotonic() - t0)
+        self.stats = VehicleStats()
+        for k in ("acks", "rejections", "mode_changes", "setpoints_invalid", "send_errors", "link_losses"):
+            self.stats.extra[k] = 0
+        self.conn = mavutil.mavlink_connection(url, source_system=self.sysid, source_component=COMPID)
+        self.conn.mav.robust_parsing = True
+        self._lock = threading.Condition()
+        self._send_lock = threading.Lock()
+        self._newest: dict[str, tuple[float, object]] = {}  # type -> (arrival on time.monotonic, msg)
+        self._lpn_seq = self._lpn_read = 0  # LOCAL_POSITION_NED received / last handed out
+        self._acks: dict[int, int] = {}  # command -> result of its newest ACK
+        self.params: dict[str, float | int] = {}
+        self._raw_params: dict[str, tuple[float, int]] = {}
+        self.autopilot: int | None = None  # MAV_AUTOPILOT of its heartbeat
+        self.capabilities: int | None = None
+        self._mode_seen: int | None = None
+        self._armed_seen = False
+        self._streams_ok: set[str] = set()
+        self._stream_since: float | None = None  # start of the current unbroken setpoint stream (monotonic)
+        self._last_sp = -math.inf
+        self._last_req: dict[str, float] = {}
+        self._link_was_up = False
+        self._stop = threading.Event()
+        self._threads = [
+            threading.Thread(target=self._receive, name=f"mav{sysid}-rx", daemon=True),
+            threading.Thread(target=self._service, name=f"mav{sysid}-svc", daemon=True),
+        ]
+        for th in self._threads:
+            th.start()
+
+    # ------------------------------------------------------------------ the Vehicle contract
+    def state(self, timeout_s: float = 0.0) -> VehicleState | None:
+        with self._lock:
+            if self._lpn_seq == self._lpn_read and timeout_s > 0:
+                self._lock.wait_for(lambda: self._lpn_seq != self._lpn_read, timeout_s)
+            if self._lpn_seq == self._lpn_read:
+                return None
+            self.stats.skipped += self._lpn_seq - self._lpn_read - 1
+            self._lpn_read = self._lpn_seq
+            arrived, m = self._newest["LOCAL_POSITION_NED"]
+        self.stats.states += 1
+        pos = self.origin + ned_to_enu(np.array([m.x, m.y, m.z]))
+        vel = ned_to_enu(np.array([m.vx, m.vy, m.vz]))
+        t = self.clock() - (time.monotonic() - arrived)
+        return VehicleState(-1, t, pos, vel, np.zeros(3), self.health())
+
+    def send(self, setpoint: Setpoint) -> None:
+        p = enu_to_ned(np.asarray(setpoint.pos, dtype=float) - self.origin)
+        v = enu_to_ned(setpoint.vel)
+        a = enu_to_ned(setpoint.acc)
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(v)) and np.all(np.isfinite(a))):
+            self.stats.extra["setpoints_invalid"] += 1
+            return
+        now = time.monotonic()
+        if self._stream_since is None or now - self._last_sp > 0.5:  # a gap of 0.5 s starts a new stream
+            self._stream_since = now
+        self._last_sp = now
+        ms = int(self.clock() * 1000) & 0xFFFFFFFF
+        msg = mav.MAVLink_set_position_target_local_ned_message(
+            ms, self.sysid, 1, mav.MAV_FRAME_LOCAL_NED, TYPE_MASK, *p, *v, *a, 0.0, 0.0
+        )
+        if self._send(msg):
+            self.stats.setpoints += 1
+
+    def request_mode(self, mode: VehicleMode) -> bool:
+        want = self._custom_for(mode)
+        if want is None:
+            return False  # no heartbeat yet: flavour unknown
+        if (
+            self._mode_seen == want
+            or self._acks.get(mav.MAV_CMD_DO_SET_MODE) == mav.MAV_RESULT_ACCEPTED
+            and (self._last_req.get("mode_want") == want)
+        ):
+            return True
+        if mode == "offboard" and self.is_px4():  # ArduPilot enters GUIDED without setpoints
+            since = self._stream_since
+            now = time.monotonic()
+            if since is None or now - self._last_sp > 0.5 or now - since < self.prestream_s:
+                return False  # stream setpoints first (PX4 rejects OFFBOARD without a recent one)
+        if time.monotonic() - self._last_req.get(f"mode:{mode}", -math.inf) > 0.5:
+            self._last_req[f"mode:{mode}"] = time.monotonic()
+            self._last_req["mode_want"] = want
+            self._acks.pop(mav.MAV_CMD_DO_SET_MODE, None)
+            if self.is_px4():
+                main, sub = px4_mode(want)
+                self._command(mav.MAV_CMD_DO_SET_MODE, 1, main, sub)
+            else:
+                self._command(mav.MAV_CMD_DO_SET_MODE, 1, want, 0)
+        return False
+
+    def arm(self, armed: bool) -> bool:
+        hb = self._newest.get("HEARTBEAT")
+        if hb is not None and bool(hb[1].base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED) == armed:
+            return True
+        if time.monotonic() - self._last_req.get(f"arm:{armed}", -math.inf) > 0.5:
+            self._last_req[f"arm:{armed}"] = time.monotonic()
+            self._command(mav.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if armed else 0.0)
+        return False
+
+    def takeoff(self, alt_m: float) -> bool:
+        """ArduPilot GUIDED: ``NAV_TAKEOFF`` to ``alt_m`` [m] above home (needed before setpoints fly);
+        True once ACKed accepted."""
+        if self._acks.get(mav.MAV_CMD_NAV_TAKEOFF) == mav.MAV_RESULT_ACCEPTED:
+            return True
+        if time.monotonic() - self._last_req.get("takeoff", -math.inf) > 0.5:
+            self._last_req["takeoff"] = time.monotonic()
+            self._command(mav.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan, alt_m)
+        return False
+
+    def link_up(self) -> bool | None:
+        hb = self._newest.get("HEARTBEAT")
+        if hb is None:
+            return None
+        up = time.monotonic() - hb[0] < self.hb_timeout
+        if self._link_was_up and not up:
+            self.stats.extra["link_losses"] += 1
+            log.warning("sys%d: autopilot heartbeat lost (%.1f s old)", self.sysid, time.monotonic() - hb[0])
+        self._link_was_up = up
+        return up
+
+    def close(self) -> None:
+        if not self._stop.is_set():
+            self._stop.set()
+            for th in self._threads:
+                th.join(2.0)
+            self.conn.close()
+
+    # ------------------------------------------------------------------ internals
+    def health(self):
+        """ "ok", "degraded" (SYS_STATUS: an enabled sensor unhealthy) or "lost" (no position for lost_after_s)."""
+        lp = self._newest.get("LOCAL_POSITION_NED")
+        if lp is None or time.monotonic() - lp[0] > self.lost_after:
+            return "lost"
+        st = self._newest.get("SYS_STATUS")
+        if st is not None:
+            m = st[1]
+            if (
+                m.onboard_control_sensors_health & m.onboard_control_sensors_enabled
+                != m.onboard_control_sensors_enabled
+            ):
+                return "degraded"
+        return "ok"
+
+    @property
+    def has_position(self) -> bool:
+        """Whether a LOCAL_POSITION_NED has ever arrived."""
+        return self._lpn_seq > 0
+
+    def is_px4(self) -> bool:
+        """PX4 modes: the heartbeat says MAV_AUTOPILOT_PX4, or GENERIC (a MAVSDK-based autopilot)."""
+        return self.autopilot in (mav.MAV_AUTOPILOT_PX4, mav.MAV_AUTOPILOT_GENERIC)
+
+    def _custom_for(self, mode: VehicleMode) -> int | None:
+        if self.autopilot is None:
+            return None
+        if self.is_px4():
+            main, sub = PX4_MODES[mode]
+            return (main << 16) | (sub << 24)
+        return APM_MODES[mode]
+
+    def _send(self, msg) -> bool:
+        try:
+            with self._send_lock:
+                self.conn.mav.send(msg)
+            return True
+        except OSError:  # a udpin link before its peer is known, a serial hiccup: count, never raise
+            self.stats.extra["send_errors"] += 1
+            return False
+
+    def _command(self, cmd: int, *params: float) -> None:
+        p = list(params) + [0.0] * (7 - len(params))
+        self._send(mav.MAVLink_command_long_message(self.sysid, 1, cmd, 0, *p))
+
+    def _receive(self) -> None:
+        while not self._stop.is_set():
+            try:
+                m = self.conn.recv_match(blocking=True, timeout=0.05)
+            except (OSError, mav.MAVError):
+                self.stats.decode_errors += 1
+                continue
+            if m is None:
+                continue
+            t = m.get_type()
+            if t == "BAD_DATA":
+                self.stats.decode_errors += 1
+                continue
+            if m.get_srcSystem() != self.sysid or m.get_srcComponent() != 1:
+                continue
+            self._on_message(t, m)
+
+    def _on_message(self, t: str, m) -> None:
+        now = time.monotonic()
+        with self._lock:
+            self._newest[t] = (now, m)
+            if t == "LOCAL_POSITION_NED":
+                self._lpn_seq += 1
+                self._lock.notify_all()
+        if t == "HEARTBEAT":
+            if self.autopilot is None:
+                log.info("sys%d: autopilot %d (type %d) found", self.sysid, m.autopilot, m.type)
+            self.autopilot = m.autopilot
+            armed = bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+            if self._armed_seen and not armed:
+                self._acks.pop(mav.MAV_CMD_NAV_TAKEOFF, None)  # a new flight needs a new takeoff
+            self._armed_seen = armed
+            if m.custom_mode != self._mode_seen:
+                self._acks.pop(mav.MAV_CMD_DO_SET_MODE, None)  # the heartbeat now tells the mode
+                if self._mode_seen is not None:
+                    self.stats.extra["mode_changes"] += 1
+                log.info("sys%d: autopilot mode %#x", self.sysid, m.custom_mode)
+                self._mode_seen = m.custom_mode
+        elif t == "COMMAND_ACK":
+            self._acks[m.command] = m.result
+            self.stats.extra["acks"] += 1
+            if m.result != mav.MAV_RESULT_ACCEPTED:
+                self.stats.extra["rejections"] += 1
+                log.warning("sys%d: command %d answered %d", self.sysid, m.command, m.result)
+            if m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL and m.result == mav.MAV_RESULT_ACCEPTED:
+                self._streams_ok.add(self._last_req.get("stream_name", ""))
+        elif t == "AUTOPILOT_VERSION":
+            self.capabilities = m.capabilities
+        elif t == "PARAM_VALUE" and self.capabilities is not None:
+            bytewise = bool(self.capabilities & mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
+            self.params[m.param_id] = decode_param(m.param_value, m.param_type, bytewise)
+
+    def _service(self) -> None:
+        """1 Hz heartbeat; start-up requests re-sent each second until answered."""
+        hb_next = setup_next = 0.0
+        while not self._stop.wait(0.1):
+            now = time.monotonic()
+            if now >= hb_next:
+                hb_next = now + 1.0
+                self._send(
+                    mav.MAVLink_heartbeat_message(
+                        mav.MAV_TYPE_ONBOARD_CONTROLLER,
+                        mav.MAV_AUTOPILOT_INVALID,
+                        0,
+                        0,
+                        mav.MAV_STATE_ACTIVE,
+                        3,
+                    )
+                )
+            if self.autopilot is None or now < setup_next:
+                continue
+            setup_next = now + 0.3
+            rates = {
+                "LOCAL_POSITION_NED": self.rate_hz,
+                "ATTITUDE": 20.0,
+                "SYS_STATUS": 2.0,
+                "EXTENDED_SYS_STATE": 2.0,
+            }
+            todo = [s for s in STREAMS if s not in self._streams_ok]
+            if todo:  # one at a time, so each ACK says which stream it was
+                name = todo[0]
+                self._last_req["stream_name"] = name
+                mid = getattr(mav, f"MAVLINK_MSG_ID_{name}")
+                self._command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / rates[name])
+            elif self.capabilities is None:
+                self._command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+            elif self.is_px4():
+                for name in ("COM_OF_LOSS_T", "COM_OBL_RC_ACT"):
+                    if name not in self.params:
+                        self._send(mav.MAVLink_param_request_read_message(self.sysid, 1, name.encode(), -1))

@@ -1,0 +1,55 @@
+"""``vehicle:``: what the agents fly -- the simulator over the bus, or a flight controller over MAVLink.
+
+``backend: sim`` (default): the agents command the simulator's force over the bus
+(:class:`agents.sim_vehicle.SimBusVehicle`). ``backend: mavlink``: each UAV is a MAVLink autopilot of
+``flavour`` (``px4`` offboard / ``ardupilot`` GUIDED); in simulation the sim serves one endpoint per UAV
+(:mod:`sim.mavlink`), in the field it is the real flight controller.
+
+Addressing as PX4 SITL's offboard link: UAV i's autopilot sends to UDP ``127.0.0.1:(remote_base + i)`` from
+its local port ``bind_base + i`` (0: any free port), so the agent connects with ``url`` formatted with
+``port = remote_base + i`` (default ``udpin:127.0.0.1:{port}``; a serial device in the field, e.g.
+``/dev/ttyACM0,921600``). System id ``sysid_base + i``.
+
+Frames: every autopilot's LOCAL_NED has its own origin. ``origins`` gives UAV i's origin in the swarm's
+common world ENU frame [m] (one ``[x, y, z]`` per UAV); None: each UAV's start position on the ground
+(scenario start xy, z = 0), which is where the simulated autopilots boot.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class VehicleSection(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+    backend: Literal["sim", "mavlink"] = "sim"
+    flavour: Literal["px4", "ardupilot"] = "px4"
+    remote_base: int = Field(14540, ge=1, le=65000, description="UAV i's autopilot sends to 127.0.0.1:this+i")
+    bind_base: int = Field(14580, ge=0, le=65000, description="UAV i's autopilot binds this+i (0: any free)")
+    sysid_base: int = Field(1, ge=1, le=250)
+    url: str = Field("udpin:127.0.0.1:{port}", description="the agent's connection, {port} = remote_base + i")
+    rate_hz: float = Field(50.0, ge=20.0, le=200.0, description="LOCAL_POSITION_NED rate asked for [Hz]")
+    prestream_s: float = Field(1.0, ge=0.0, le=5.0, description="setpoints streamed before OFFBOARD [s]")
+    heartbeat_timeout_s: float = Field(2.0, gt=0.0, le=10.0)
+    tick_s: float = Field(0.01, gt=0.0, le=0.05, description="the simulated autopilots' tick [s]")
+    origins: list[tuple[float, float, float]] | None = None
+
+    def port(self, uav: int) -> int:
+        return self.remote_base + uav
+
+    def url_for(self, uav: int) -> str:
+        return self.url.format(port=self.port(uav))
+
+    def homes(self, starts: np.ndarray) -> np.ndarray:
+        """Each UAV's LOCAL_NED origin in world ENU (M, 3) [m], from ``origins`` or the start positions
+        ``starts`` (M, >=2) put on the ground (z = 0). Raises ValueError if ``origins`` has another length."""
+        starts = np.asarray(starts, dtype=float)
+        if self.origins is None:
+            return np.column_stack([starts[:, 0], starts[:, 1], np.zeros(len(starts))])
+        if len(self.origins) != len(starts):
+            raise ValueError(f"vehicle.origins: {len(self.origins)} origins for {len(starts)} UAVs")
+        return np.array(self.origins, dtype=float)
