@@ -5,7 +5,9 @@ autopilot streams LOCAL_POSITION_NED at 50 Hz, the swarm ticks at 20 Hz. :class:
 t from the swarm clock on the bus (``SimClock``; lockstep is not possible with a real-time autopilot) and
 pairs each new tick with the newest MAVLink state (the position and velocity the autopilot reported last,
 in the common ENU frame). Older clock ticks still queued are skipped (counted in ``stats.skipped`` with the
-skipped MAVLink states).
+skipped MAVLink states). A tick while the autopilot is silent (no LOCAL_POSITION_NED for :data:`STALE_S`,
+10 periods at 50 Hz) gets no state, so the agent declares the vehicle lost after ``agent.vehicle_lost_after_s`` and stops
+commanding, as with the bus sim.
 
 Start-up (:func:`for_run`). The autopilots boot on the ground, disarmed, and the scenario starts in the air,
 so before the agent declares itself ready its vehicle flies to the scenario's start position ``x0``:
@@ -29,12 +31,14 @@ from agents.vehicle import Setpoint, VehicleMode, VehicleState
 from bus_schemas import SimClock, keys
 from swarmrt.bus import Bus
 from swarmrt.config import RunConfig
+from swarmrt.mavlink_codec import read_key
 
 log = logging.getLogger(__name__)
 
 START_TOL_M = 0.2  # the start position is reached within this [m] ...
 START_SPEED = 0.2  # ... at most this fast [m/s]
 KEEPALIVE_S = 0.05
+STALE_S = 0.2  # a MAVLink position older than this [s] is not paired with a new tick
 
 
 def _hold_setpoint(pos: np.ndarray) -> Setpoint:
@@ -53,6 +57,8 @@ class TickedVehicle:
         self._k = -1
         self._keepalive: threading.Thread | None = None
         self._agent_sent = threading.Event()
+        self._sent = 0  # the agent's own setpoints (the keep-alive's are in mv.stats.setpoints only)
+        self._sent_t: tuple[float, float] | None = None  # monotonic time of the first and the newest
 
     def state(self, timeout_s: float = 0.0) -> VehicleState | None:
         got = self.clock.drain()
@@ -62,8 +68,8 @@ class TickedVehicle:
         if (s := self.mv.state()) is not None:
             self._last = s
         got = [c for _, c, _ in got if c.k > self._k]
-        if not got or self._last is None:
-            return None
+        if not got or self._last is None or self.mv.position_age() > STALE_S:
+            return None  # no new tick, or the autopilot silent: never a stale state on a new tick
         self.stats.skipped += len(got) - 1
         c = got[-1]
         self._k = c.k
@@ -72,7 +78,32 @@ class TickedVehicle:
 
     def send(self, setpoint: Setpoint) -> None:
         self._agent_sent.set()
+        n = self.mv.stats.setpoints
         self.mv.send(setpoint)
+        if self.mv.stats.setpoints > n:
+            now = time.monotonic()
+            self._sent += 1
+            self._sent_t = (self._sent_t[0] if self._sent_t else now, now)
+
+    def report(self) -> dict[str, float]:
+        """The vehicle's counters for the agent's final report (``AgentReport.vehicle_counts``): the agent's
+        own ``setpoints`` and their ``setpoint_hz`` (first to newest), ``setpoints_total`` (with the start-up
+        keep-alive's), ``acks``, ``rejections`` (COMMAND_ACK not ACCEPTED), ``mode_changes`` (heartbeat),
+        ``failsafes`` (the mode asked for left unasked), ``link_losses`` (heartbeat older than its timeout),
+        ``setpoints_invalid``, ``send_errors``, ``states``, ``skipped``, ``decode_errors``."""
+        st, (t0, t1) = self.mv.stats, self._sent_t or (0.0, 0.0)
+        out = {k: float(v) for k, v in st.extra.items() if k != "overwritten"}
+        out |= {"setpoints": float(self._sent), "setpoints_total": float(st.setpoints),
+                "setpoint_hz": (self._sent - 1) / (t1 - t0) if t1 > t0 else 0.0,
+                "states": float(st.states), "skipped": float(st.skipped),
+                "decode_errors": float(st.decode_errors)}  # fmt: skip
+        sg = self.mv.conn.mav.signing
+        if sg.secret_key is not None:  # MAVLink 2 signing: what the agent refused
+            out |= {
+                "unsigned_rejected": float(sg.reject_count - sg.badsig_count),
+                "badsig_rejected": float(sg.badsig_count),
+            }
+        return out
 
     def request_mode(self, mode: VehicleMode) -> bool:
         return self.mv.request_mode(mode)
@@ -105,6 +136,7 @@ class TickedVehicle:
 
         until(lambda: mv.link_up(), "autopilot heartbeat")
         until(lambda: mv.has_position, "LOCAL_POSITION_NED")
+        until(lambda: mv.has_origin, "HOME_POSITION (vehicle.geo_origin)")
         if mv.is_px4():
             self._keepalive.start()
             until(lambda: mv.request_mode("offboard"), "OFFBOARD")
@@ -139,21 +171,24 @@ class TickedVehicle:
             self.mv.send(sp)
 
 
-def for_run(bus: Bus, cfg: RunConfig, uav: int) -> TickedVehicle:
-    """UAV ``uav``'s autopilot per ``cfg.vehicle``, flown to its start position (blocks until there)."""
+def for_run(bus: Bus, cfg: RunConfig, uav: int, url: str | None = None, home=None) -> TickedVehicle:
+    """UAV ``uav``'s autopilot per ``cfg.vehicle``, flown to its start position (blocks until there).
+    ``url`` and ``home`` (its LOCAL_NED origin, world ENU [m]) come from the per-drone file when given."""
     v = cfg.vehicle
     if cfg.clock != "realtime":
         raise ValueError("vehicle.backend: mavlink needs clock: realtime (autopilots run on the wall clock)")
     sc = cfg.build_scenario()
     x0 = np.asarray(sc.x0(), dtype=float)
-    home = v.homes(x0)[uav]
+    home = v.homes(x0)[uav] if home is None else np.asarray(home, dtype=float)
     mv = MavlinkVehicle(
-        v.url_for(uav),
+        url or v.url_for(uav),
         v.sysid_base + uav,
         home,
         rate_hz=v.rate_hz,
         prestream_s=v.prestream_s,
         heartbeat_timeout_s=v.heartbeat_timeout_s,
+        geo_origin=v.geo_origin,
+        signing_key=read_key(v.key_file(uav)) if v.signing_key_file else None,
     )
     tv = TickedVehicle(mv, bus, cfg.swarm)
     try:

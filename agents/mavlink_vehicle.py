@@ -3,7 +3,7 @@
 The agent is the onboard computer: system id = the vehicle's, component 191, a 1 Hz HEARTBEAT as
 ``MAV_TYPE_ONBOARD_CONTROLLER``. One connection URL (pymavlink's: ``udpin:127.0.0.1:14540``, ``/dev/ttyACM0``).
 
-Threads. A receiver thread drains the link all the time and keeps only the newest of each message (pymavlink's
+Threads (:mod:`agents.mavlink_io`, the link half of the class). A receiver thread drains the link all the time and keeps only the newest of each message (pymavlink's
 ``recv_match`` returns the *oldest* buffered message: a loop that reads one per tick controls from states
 seconds old); :meth:`state` hands out the newest ``LOCAL_POSITION_NED`` and counts the ones it never handed
 out (``stats.skipped``). A service thread (10 Hz) sends the heartbeat and runs the start-up: once the
@@ -26,7 +26,10 @@ velocity / acceleration targets older than 3 s).
 
 Frames: every autopilot's LOCAL_NED has its own origin (where its EKF started). ``origin`` (3,) is that
 origin in the swarm's common world ENU frame [m] (per-drone config): ``pos_enu = origin + ned_to_enu(p_ned)``
-and back. Velocities and accelerations only rotate. ``acc`` of a state is zeros (LOCAL_POSITION_NED has none).
+and back. Velocities and accelerations only rotate. Or, with ``geo_origin`` (lat [deg], lon [deg], alt [m AMSL]
+of the swarm's world ENU origin, shared by all drones), the origin comes from the autopilot's HOME_POSITION
+(geodetic home and its local x, y, z), requested until it arrives and followed when it changes; no state is
+handed out before. ``acc`` of a state is zeros (LOCAL_POSITION_NED has none).
 Times: ``VehicleState.t`` is the arrival time on ``clock`` (default: seconds since the vehicle was made).
 """
 
@@ -42,25 +45,24 @@ import numpy as np
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from agents.mavlink_io import COMPID, MavlinkLink
 from agents.vehicle import Setpoint, VehicleMode, VehicleState, VehicleStats
 from swarmrt.frames import enu_to_ned, ned_to_enu
-from swarmrt.mavlink_codec import decode as decode_param
+from swarmrt.mavlink_codec import force_mavlink2, setup_signing
 from swarmrt.mavlink_codec import px4_decode_mode as px4_mode
 
 log = logging.getLogger(__name__)
 
-COMPID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
 TYPE_MASK = 3072  # position + velocity + acceleration; yaw (1024) and yaw rate (2048) ignored
 PX4_MODES = {"offboard": (6, 0), "hold": (4, 3), "land": (4, 6)}  # (main, sub)
 APM_MODES = {"offboard": 4, "hold": 5, "land": 9}  # GUIDED, LOITER, LAND
-STREAMS = ("LOCAL_POSITION_NED", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE")
 
 
-class MavlinkVehicle:
+class MavlinkVehicle(MavlinkLink):
     """The autopilot of system ``sysid`` on ``url``; ``origin`` its LOCAL_NED origin in world ENU (3,) [m].
 
-    ``rate_hz``: LOCAL_POSITION_NED rate asked for; ``heartbeat_timeout_s``: ``link_up`` is False once the
-    autopilot's heartbeat is older; ``lost_after_s``: ``health`` "lost" once the newest position is older.
+    ``rate_hz``: LOCAL_POSITION_NED rate asked for; ``heartbeat_timeout_s``: ``link_up`` is False once nothing
+    came from the autopilot for longer; ``lost_after_s``: ``health`` "lost" once the newest position is older.
     """
 
     def __init__(
@@ -72,21 +74,28 @@ class MavlinkVehicle:
         rate_hz: float = 50.0,
         prestream_s: float = 1.0,
         heartbeat_timeout_s: float = 2.0,
+        geo_origin: tuple[float, float, float] | None = None,
+        signing_key: bytes | None = None,
         lost_after_s: float = 0.5,
         clock: Callable[[], float] | None = None,
     ) -> None:
         if rate_hz < 20:
             raise ValueError(f"LOCAL_POSITION_NED rate must be >= 20 Hz, got {rate_hz}")
         self.sysid, self.origin = int(sysid), np.array(origin, dtype=float)
+        self.geo_origin = None if geo_origin is None else tuple(map(float, geo_origin))
+        self.has_origin = self.geo_origin is None  # geodetic: the origin comes from HOME_POSITION
         self.rate_hz, self.prestream_s = float(rate_hz), float(prestream_s)
         self.hb_timeout, self.lost_after = float(heartbeat_timeout_s), float(lost_after_s)
         t0 = time.monotonic()
         self.clock = clock or (lambda: time.monotonic() - t0)
         self.stats = VehicleStats()
-        for k in ("acks", "rejections", "mode_changes", "setpoints_invalid", "send_errors", "link_losses"):
+        for k in ("acks", "rejections", "mode_changes", "failsafes", "setpoints_invalid", "send_errors",
+                  "link_losses"):  # fmt: skip
             self.stats.extra[k] = 0
         self.conn = mavutil.mavlink_connection(url, source_system=self.sysid, source_component=COMPID)
         self.conn.mav.robust_parsing = True
+        if signing_key is not None:  # sign what we send, take only what is signed with the drone's key
+            setup_signing(force_mavlink2(self.conn), signing_key)
         self._lock = threading.Condition()
         self._send_lock = threading.Lock()
         self._newest: dict[str, tuple[float, object]] = {}  # type -> (arrival on time.monotonic, msg)
@@ -103,6 +112,7 @@ class MavlinkVehicle:
         self._last_sp = -math.inf
         self._last_req: dict[str, float] = {}
         self._link_was_up = False
+        self._last_rx = -math.inf  # time.monotonic() of the newest message from the autopilot
         self._stop = threading.Event()
         self._threads = [
             threading.Thread(target=self._receive, name=f"mav{sysid}-rx", daemon=True),
@@ -113,6 +123,8 @@ class MavlinkVehicle:
 
     # ------------------------------------------------------------------ the Vehicle contract
     def state(self, timeout_s: float = 0.0) -> VehicleState | None:
+        if not self.has_origin:
+            return None  # geodetic origin: no position in the common frame before HOME_POSITION
         with self._lock:
             if self._lpn_seq == self._lpn_read and timeout_s > 0:
                 self._lock.wait_for(lambda: self._lpn_seq != self._lpn_read, timeout_s)
@@ -191,13 +203,16 @@ class MavlinkVehicle:
         return False
 
     def link_up(self) -> bool | None:
-        hb = self._newest.get("HEARTBEAT")
-        if hb is None:
+        """None before the first heartbeat; then whether anything came from the autopilot within
+        ``heartbeat_timeout_s`` (its heartbeat or any other message: after a gap the link is back with the first
+        telemetry, not up to 1 s later with the next 1 Hz heartbeat, while PX4's COM_OF_LOSS_T runs)."""
+        if "HEARTBEAT" not in self._newest:
             return None
-        up = time.monotonic() - hb[0] < self.hb_timeout
+        age = time.monotonic() - self._last_rx
+        up = age < self.hb_timeout
         if self._link_was_up and not up:
             self.stats.extra["link_losses"] += 1
-            log.warning("sys%d: autopilot heartbeat lost (%.1f s old)", self.sysid, time.monotonic() - hb[0])
+            log.warning("sys%d: autopilot link lost (nothing for %.1f s)", self.sysid, age)
         self._link_was_up = up
         return up
 
@@ -224,6 +239,11 @@ class MavlinkVehicle:
                 return "degraded"
         return "ok"
 
+    def position_age(self) -> float:
+        """Seconds since the newest LOCAL_POSITION_NED arrived (inf before the first)."""
+        lp = self._newest.get("LOCAL_POSITION_NED")
+        return math.inf if lp is None else time.monotonic() - lp[0]
+
     @property
     def has_position(self) -> bool:
         """Whether a LOCAL_POSITION_NED has ever arrived."""
@@ -240,107 +260,3 @@ class MavlinkVehicle:
             main, sub = PX4_MODES[mode]
             return (main << 16) | (sub << 24)
         return APM_MODES[mode]
-
-    def _send(self, msg) -> bool:
-        try:
-            with self._send_lock:
-                self.conn.mav.send(msg)
-            return True
-        except OSError:  # a udpin link before its peer is known, a serial hiccup: count, never raise
-            self.stats.extra["send_errors"] += 1
-            return False
-
-    def _command(self, cmd: int, *params: float) -> None:
-        p = list(params) + [0.0] * (7 - len(params))
-        self._send(mav.MAVLink_command_long_message(self.sysid, 1, cmd, 0, *p))
-
-    def _receive(self) -> None:
-        while not self._stop.is_set():
-            try:
-                m = self.conn.recv_match(blocking=True, timeout=0.05)
-            except (OSError, mav.MAVError):
-                self.stats.decode_errors += 1
-                continue
-            if m is None:
-                continue
-            t = m.get_type()
-            if t == "BAD_DATA":
-                self.stats.decode_errors += 1
-                continue
-            if m.get_srcSystem() != self.sysid or m.get_srcComponent() != 1:
-                continue
-            self._on_message(t, m)
-
-    def _on_message(self, t: str, m) -> None:
-        now = time.monotonic()
-        with self._lock:
-            self._newest[t] = (now, m)
-            if t == "LOCAL_POSITION_NED":
-                self._lpn_seq += 1
-                self._lock.notify_all()
-        if t == "HEARTBEAT":
-            if self.autopilot is None:
-                log.info("sys%d: autopilot %d (type %d) found", self.sysid, m.autopilot, m.type)
-            self.autopilot = m.autopilot
-            armed = bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
-            if self._armed_seen and not armed:
-                self._acks.pop(mav.MAV_CMD_NAV_TAKEOFF, None)  # a new flight needs a new takeoff
-            self._armed_seen = armed
-            if m.custom_mode != self._mode_seen:
-                self._acks.pop(mav.MAV_CMD_DO_SET_MODE, None)  # the heartbeat now tells the mode
-                if self._mode_seen is not None:
-                    self.stats.extra["mode_changes"] += 1
-                log.info("sys%d: autopilot mode %#x", self.sysid, m.custom_mode)
-                self._mode_seen = m.custom_mode
-        elif t == "COMMAND_ACK":
-            self._acks[m.command] = m.result
-            self.stats.extra["acks"] += 1
-            if m.result != mav.MAV_RESULT_ACCEPTED:
-                self.stats.extra["rejections"] += 1
-                log.warning("sys%d: command %d answered %d", self.sysid, m.command, m.result)
-            if m.command == mav.MAV_CMD_SET_MESSAGE_INTERVAL and m.result == mav.MAV_RESULT_ACCEPTED:
-                self._streams_ok.add(self._last_req.get("stream_name", ""))
-        elif t == "AUTOPILOT_VERSION":
-            self.capabilities = m.capabilities
-        elif t == "PARAM_VALUE" and self.capabilities is not None:
-            bytewise = bool(self.capabilities & mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
-            self.params[m.param_id] = decode_param(m.param_value, m.param_type, bytewise)
-
-    def _service(self) -> None:
-        """1 Hz heartbeat; start-up requests re-sent each second until answered."""
-        hb_next = setup_next = 0.0
-        while not self._stop.wait(0.1):
-            now = time.monotonic()
-            if now >= hb_next:
-                hb_next = now + 1.0
-                self._send(
-                    mav.MAVLink_heartbeat_message(
-                        mav.MAV_TYPE_ONBOARD_CONTROLLER,
-                        mav.MAV_AUTOPILOT_INVALID,
-                        0,
-                        0,
-                        mav.MAV_STATE_ACTIVE,
-                        3,
-                    )
-                )
-            if self.autopilot is None or now < setup_next:
-                continue
-            setup_next = now + 0.3
-            rates = {
-                "LOCAL_POSITION_NED": self.rate_hz,
-                "ATTITUDE": 20.0,
-                "SYS_STATUS": 2.0,
-                "EXTENDED_SYS_STATE": 2.0,
-            }
-            todo = [s for s in STREAMS if s not in self._streams_ok]
-            if todo:  # one at a time, so each ACK says which stream it was
-                name = todo[0]
-                self._last_req["stream_name"] = name
-                mid = getattr(mav, f"MAVLINK_MSG_ID_{name}")
-                self._command(mav.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / rates[name])
-            elif self.capabilities is None:
-                self._command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
-            elif self.is_px4():
-                for name in ("COM_OF_LOSS_T", "COM_OBL_RC_ACT"):
-                    if name not in self.params:
-                        self._send(mav.MAVLink_param_request_read_message(self.sysid, 1, name.encode(), -1))

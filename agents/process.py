@@ -47,8 +47,10 @@ from bus_schemas import (
 from swarmrt import logs
 from swarmrt.bus import Bus
 from swarmrt.config import RunConfig
+from swarmrt.configgate import Announcement, check_against_reference
 from swarmrt.runcontrol import ControlSource, trusted_control
 from swarmrt.security.src import src_matches
+from swarmrt.timesync import TimeProbe
 
 log = logging.getLogger(__name__)
 LIVELINESS_EVERY_S = 0.01  # a lockstep wait re-reads the neighbours' liveliness this often
@@ -58,9 +60,22 @@ def _q(x: list[float], q: float) -> float | None:
     return float(np.percentile(x, q)) if len(x) else None
 
 
+def _clock_fields(probe: TimeProbe | None) -> dict:
+    est = probe.estimate() if probe is not None else None
+    return {} if est is None else {"clock_offset_ms": est[0], "clock_rtt_ms": max(est[1], 0.0)}
+
+
 class AgentProcess:
-    def __init__(self, uav: int, cfg: RunConfig, bus: Bus, vehicle: Vehicle | None = None) -> None:
+    def __init__(
+        self,
+        uav: int,
+        cfg: RunConfig,
+        bus: Bus,
+        vehicle: Vehicle | None = None,
+        conf: Announcement | None = None,
+    ) -> None:
         self.uav, self.cfg, self.bus = uav, cfg, bus
+        self.conf = conf  # its config token, declared (and checked) before a MAVLink vehicle takes off
         self.agent = DroneAgent(uav, cfg)
         self.swarm = cfg.swarm
         if vehicle is None and cfg.vehicle.backend == "mavlink":  # PX4 offboard / ArduPilot GUIDED
@@ -98,16 +113,22 @@ class AgentProcess:
         status_pub = bus.publisher(keys.status(sw, me))
         report_pub = bus.publisher(keys.report(sw, me), block=True)
         token = bus.declare_token(keys.alive(sw, "agent", f"uav{me}"))
+        conf = self.conf or Announcement(bus, self.cfg, f"uav{me}")  # its fingerprint, checked before ready
+        self._clock = TimeProbe(bus, sw, f"uav{me}")  # its host clock's offset to the supervisor's
         live = bus.liveliness(keys.all_alive(sw, "agent"))
         self._cmd_live = bus.liveliness(keys.all_alive(sw, "commanding"))
         want = set(self._tokens.values())
-        deadline = time.monotonic() + self.cfg.sim.startup_timeout_s
+        # half the sim's start-up wait: a neighbour whose token does not get through (seen once over real 40 %
+        # drop: 60 s) must not make this agent ready just as the sim gives up on it
+        wait_s = 0.5 * self.cfg.sim.startup_timeout_s
+        deadline = time.monotonic() + wait_s
         while not want <= live.alive() and time.monotonic() < deadline:
             time.sleep(0.005)  # neighbours' subscriptions are declared before their tokens
         missing = sorted(int(k.rsplit("uav", 1)[-1]) for k in want - live.alive())
         if missing:
-            log.warning("neighbour(s) %s not up after %.0f s; starting without them", missing,
-                        self.cfg.sim.startup_timeout_s)  # fmt: skip
+            log.warning("neighbour(s) %s not up after %.0f s; starting without them", missing, wait_s)
+        if not conf.checked:
+            check_against_reference(bus, conf, sw, self.cfg.sim.startup_timeout_s, stop)  # ConfigRefused
         ready = bus.declare_token(keys.alive(sw, "ready", f"uav{me}"))
         log.info("ready (%s clock); waiting for the first state", self.cfg.clock)
         lockstep = self.cfg.clock == "lockstep"
@@ -152,6 +173,8 @@ class AgentProcess:
         time.sleep(0.1)
         self._commanding(False)
         ready.undeclare()
+        conf.close()
+        self._clock.close()
         token.undeclare()
         veh.close()
         log.info("shut down")
@@ -267,6 +290,7 @@ class AgentProcess:
             plans_received=sum(a.inbox.received.values()),
             plans_dropped_injected=a.inbox.dropped_injected,
             vehicle_lost=self._lost_since is not None,
+            **_clock_fields(getattr(self, "_clock", None)),
         )
 
     def _report(self, subs) -> AgentReport:
@@ -329,6 +353,7 @@ class AgentProcess:
             vehicle_lost_s=self._lost_s + (time.monotonic() - self._lost_since if self._lost_since else 0.0),
             setpoints_while_lost=self._sent_lost,
             src_mismatch_dropped=sum(sb.src_mismatch for sb in subs),
+            vehicle_counts=self.vehicle.report() if hasattr(self.vehicle, "report") else {},
         )
 
 

@@ -24,6 +24,7 @@ from bus_schemas.messages import (
     AgentReport,
     AgentStatus,
     Command,
+    ConfigDigest,
     DroneState,
     EStop,
     FormationMetrics,
@@ -35,6 +36,7 @@ from bus_schemas.messages import (
     SimClock,
     SimReport,
     SimUavReport,
+    TimePing,
 )
 
 __all__ = [
@@ -47,6 +49,7 @@ __all__ = [
     "AgentReport",
     "AgentStatus",
     "Command",
+    "ConfigDigest",
     "DecodeError",
     "DroneState",
     "EStop",
@@ -62,6 +65,7 @@ __all__ = [
     "SimClock",
     "SimReport",
     "SimUavReport",
+    "TimePing",
     "Vec3",
     "keys",
     "new_epoch",

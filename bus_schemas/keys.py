@@ -14,6 +14,10 @@ Layout (``<swarm>`` is a validated swarm id, ``<i>`` a UAV index)::
     swarmrt/v1/<swarm>/mode               ModeRequest     supervisor -> agents
     swarmrt/v1/<swarm>/estop              EStop           anyone -> all
     swarmrt/v1/<swarm>/alive/<role>/<id>  liveliness token of a process (role: sim, agent, supervisor, ...)
+    swarmrt/v1/<swarm>/alive/config/<name>.<hash>  token: process <name> loaded the config of fingerprint <hash>
+    swarmrt/v1/<swarm>/config/<name>      ConfigDigest    a process's fingerprint + flattened config
+    swarmrt/v1/<swarm>/time/ping/<name>   TimePing        process <name> -> supervisor (clock offset)
+    swarmrt/v1/<swarm>/time/pong/<name>   TimePing        supervisor -> process <name>
     swarmrt/v1/<swarm>/bench/<channel>    benchmark traffic (swarmrt bench bus)
 
 The version segment follows :data:`bus_schemas.base.SCHEMA_VERSION`, so incompatible schemas never meet.
@@ -116,6 +120,40 @@ def alive(swarm: str, role: str, id: str | int) -> str:
     return f"{swarm_prefix(swarm)}/alive/{_check_id(role, 'role')}/{ident}"
 
 
+def config(swarm: str, name: str) -> str:
+    """Key of process ``name``'s :class:`ConfigDigest` (``supervisor``, ``sim``, ``uav3``)."""
+    return f"{swarm_prefix(swarm)}/config/{_check_id(name, 'process id')}"
+
+
+def config_token(swarm: str, name: str, fingerprint: str) -> str:
+    """Liveliness token of process ``name`` that loaded the config of ``fingerprint`` (hex digits)."""
+    return alive(swarm, "config", f"{_check_id(name, 'process id')}.{_check_id(fingerprint, 'fingerprint')}")
+
+
+def parse_config_token(key: str) -> tuple[str, str]:
+    """``(name, fingerprint)`` of a :func:`config_token` key; ValueError otherwise."""
+    role, ident = parse_alive(key)
+    name, dot, fp = ident.rpartition(".")
+    if role != "config" or not dot or not name or not fp:
+        raise ValueError(f"not a config token of the form .../alive/config/<name>.<hash>: {key!r}")
+    return name, fp
+
+
+def time_ping(swarm: str, name: str) -> str:
+    """Key of process ``name``'s :class:`TimePing` requests to the supervisor."""
+    return f"{swarm_prefix(swarm)}/time/ping/{_check_id(name, 'process id')}"
+
+
+def time_pong(swarm: str, name: str) -> str:
+    """Key of the supervisor's :class:`TimePing` answers to process ``name``."""
+    return f"{swarm_prefix(swarm)}/time/pong/{_check_id(name, 'process id')}"
+
+
+def all_time_pings(swarm: str) -> str:
+    """Pattern matching every process's :class:`TimePing` requests."""
+    return f"{swarm_prefix(swarm)}/time/ping/*"
+
+
 def bench(swarm: str, channel: str) -> str:
     """Key of benchmark channel ``channel`` (e.g. ``ping``, ``pong``)."""
     return f"{swarm_prefix(swarm)}/bench/{_check_id(channel, 'bench channel')}"
@@ -151,6 +189,11 @@ def all_alive(swarm: str, role: str | None = None) -> str:
     if role is None:
         return f"{swarm_prefix(swarm)}/alive/*/*"
     return f"{swarm_prefix(swarm)}/alive/{_check_id(role, 'role')}/*"
+
+
+def all_configs(swarm: str) -> str:
+    """Pattern matching every process's :class:`ConfigDigest` key."""
+    return f"{swarm_prefix(swarm)}/config/*"
 
 
 def everything(swarm: str) -> str:

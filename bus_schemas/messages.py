@@ -30,6 +30,8 @@ Mode = Literal["idle", "fly", "land", "hold"]
 AgentMode = Literal["idle", "fly", "land", "hold", "estop"]
 """Modes an agent can report (the requestable ones plus the latched ``estop``)."""
 Count = Annotated[int, Field(strict=True, ge=0)]
+Counters = Annotated[dict[Annotated[str, Field(max_length=32)], NonNegFloat], Field(max_length=32)]
+"""Named counters and rates of one vehicle (at most 32 names), e.g. ``{"setpoints": 600.0, "setpoint_hz": 20.0}``."""
 
 
 class DroneState(Message):
@@ -133,6 +135,11 @@ class AgentStatus(Message):
     plans_received: Count = 0
     plans_dropped_injected: Count = 0
     vehicle_lost: bool = False
+    clock_offset_ms: FiniteFloat | None = None
+    """The agent host's wall-clock offset to the supervisor's (theirs minus ours) [ms], NTP-style over the bus
+    (:mod:`swarmrt.timesync`); None before the first exchange."""
+    clock_rtt_ms: NonNegFloat | None = None
+    """Round trip of the exchange that gave ``clock_offset_ms`` (the lowest of the recent ones) [ms]."""
 
 
 class FormationMetrics(Message):
@@ -179,6 +186,28 @@ class RunControl(Message):
     pid: Count
 
 
+class TimePing(Message):
+    """One NTP-style exchange with the supervisor's clock (:mod:`swarmrt.timesync`); wall times
+    (``time.time()``, s). A ping (``header.src`` the asker, ``to`` empty) carries ``t0``, its send time; the
+    pong to ``to`` carries it back with ``t1`` (received) and ``t2`` (answered) on the supervisor's clock."""
+
+    to: Annotated[str, Field(max_length=64)] = ""
+    t0: FiniteFloat
+    t1: FiniteFloat = 0.0
+    t2: FiniteFloat = 0.0
+
+
+class ConfigDigest(Message):
+    """A process's run-config fingerprint (:mod:`swarmrt.fingerprint`) and, to name differing keys, its
+    flattened config: ``flat`` is the JSON text of ``{dotted key: canonical JSON value}``. ``name`` is the
+    process (``supervisor``, ``sim``, ``uav3``). The supervisor repeats its own about once a second (the
+    reference); a refused process publishes its own before it exits."""
+
+    name: Annotated[str, Field(min_length=1, max_length=64)]
+    fingerprint: Annotated[str, Field(min_length=1, max_length=64)]
+    flat: Annotated[str, Field(max_length=60000)] = "{}"
+
+
 OptMs = NonNegFloat | None
 
 
@@ -216,6 +245,8 @@ class AgentReport(Message):
     ``agent.vehicle_lost_after_s``): ``vehicle_lost_events`` how often, ``vehicle_lost_s`` wall time in total,
     ``setpoints_while_lost`` setpoints sent meanwhile (0: the agent stops commanding).
     ``src_mismatch_dropped``: plans and run-control messages whose sender did not match their key (dropped).
+    ``vehicle_counts``: the vehicle's own counters where it has them (MAVLink: setpoints, ACKs, mode changes,
+    rejections, failsafes, link losses; see ``agents.mavlink_run.TickedVehicle.report``), else empty.
     """
 
     uav: UavId
@@ -255,6 +286,7 @@ class AgentReport(Message):
     vehicle_lost_s: NonNegFloat = 0.0
     setpoints_while_lost: Count = 0
     src_mismatch_dropped: Count = 0
+    vehicle_counts: Counters = {}
 
 
 SIM_REPORT_PART_UAVS = MAX_ARRAY_SAMPLES
@@ -269,7 +301,7 @@ class SimUavReport(WireModel):
     a fresh command; ``failsafe_time_s`` sim time flown in failsafe [s]; ``failsafe_worst_drift_m`` largest
     distance from the hold point while in failsafe [m] (0 if never); ``held`` ticks flown on a held command;
     ``clamped`` commands changed by the vehicle limits; ``rejected`` commands refused (future tick, non-finite
-    force, wrong UAV).
+    force, wrong UAV). ``autopilot``: a simulated MAVLink autopilot's counters (``sim.mavlink``), else empty.
     """
 
     uav: UavId
@@ -280,6 +312,7 @@ class SimUavReport(WireModel):
     held: Count
     clamped: Count
     rejected: Count
+    autopilot: Counters = {}
 
 
 class SimReport(Message):
@@ -318,6 +351,8 @@ class SimReport(Message):
 
 
 ALL_MESSAGES: tuple[type[Message], ...] = (
+    ConfigDigest,
+    TimePing,
     DroneState,
     Command,
     PlanBroadcast,

@@ -21,3 +21,9 @@ if [ ! -x .venv/bin/python ]; then python3 -m venv .venv; fi
 python -m pip install -q --disable-pip-version-check --upgrade pip >/dev/null 2>&1 || true
 if [[ ",$extras," == *",ml,"* ]]; then python -m pip install -q "torch==2.13.0"; fi
 if [ -n "$extras" ]; then python -m pip install -q -e ".[$extras]"; else python -m pip install -q -e .; fi
+# MAVProxy as a MAVLink router (tests/integration/test_mavlink_peers.py): --no-deps, beside pymavlink and the
+# dev/mavlink extras' defusedxml + pyserial; its declared set (wx, opencv, vtk, matplotlib...) is ~900 MB.
+# (pip check then lists MAVProxy's GUI dependencies as missing: expected.)
+if [[ ",$extras," == *",dev,"* || ",$extras," == *",mavlink,"* ]]; then
+  python -m pip install -q --no-deps "MAVProxy==1.8.75"
+fi

@@ -8,6 +8,7 @@ import sys
 
 from sim.server import SimServer
 from swarmrt.bus import Bus
+from swarmrt.configgate import EXIT_REFUSED, ConfigRefused
 from swarmrt.procargs import ProcessArgs, Stop, add_common, die_with_parent, resolve
 
 log = logging.getLogger("sim")  # not __name__: run as __main__
@@ -25,10 +26,24 @@ def main(pa: ProcessArgs) -> int:
         except TimeoutError as exc:
             log.error("giving up at start-up: %s", exc)
             return 3
+        except ConfigRefused as exc:
+            log.error("refused to start the run: %s", exc)
+            return EXIT_REFUSED
+
+
+def cli(argv: list[str] | None = None, prog: str = "python -m sim") -> int:
+    parser = argparse.ArgumentParser(
+        prog=prog,
+        description="The simulator process (ground station): owns time and every UAV's true dynamics, "
+        "publishes states, applies the agents' commands. It starts the run (tick 0) once the supervisor and "
+        "every agent are ready and share the supervisor's config fingerprint; it exits 5 (refused) if one "
+        "differs, naming the keys, and 3 if they are not ready within sim.startup_timeout_s. "
+        "(`swarmrt sim --standalone` is the MAVLink autopilots alone, without the bus.)",
+    )
+    add_common(parser)
+    return main(resolve(parser.parse_args(argv), role="sim"))
 
 
 if __name__ == "__main__":
     die_with_parent()
-    parser = argparse.ArgumentParser(prog="python -m sim", description="swarmrt simulator process")
-    add_common(parser)
-    sys.exit(main(resolve(parser.parse_args(), role="sim")))
+    sys.exit(cli())

@@ -36,22 +36,34 @@ from swarmrt import logs
 from swarmrt.bus import Bus
 from swarmrt.clock import Rate
 from swarmrt.config import RunConfig
+from swarmrt.configgate import Announcement, SimGate
 from swarmrt.security.src import src_matches
 
 log = logging.getLogger(__name__)
 
 
-def wait_ready(bus: Bus, swarm: str, n_uav: int, timeout: float, stop=None) -> None:
-    """Blocks until the supervisor and all agents are ready; raises TimeoutError naming who is missing."""
+def wait_ready(
+    bus: Bus, swarm: str, n_uav: int, timeout: float, stop=None, gate: SimGate | None = None
+) -> None:
+    """Blocks until the supervisor and all agents are ready (and, with ``gate``, have announced the
+    supervisor's config fingerprint); raises TimeoutError naming who is missing, ConfigRefused naming the
+    differing keys of a drifted process (:mod:`swarmrt.configgate`)."""
     live = bus.liveliness(keys.all_alive(swarm))
     want = {keys.alive(swarm, "ready", f"uav{i}") for i in range(n_uav)} | {
         keys.alive(swarm, "ready", "supervisor")
     }
     deadline = time.monotonic() + timeout
     log.info("waiting up to %.0f s for the supervisor and %d agents to be ready", timeout, n_uav)
-    while not want <= (have := live.alive()):
+    while True:
+        have = live.alive()
+        if gate is not None:
+            gate.check(have)  # ConfigRefused: the run does not start
+        unconfigured = gate.missing(have) if gate is not None else []
+        if want <= have and not unconfigured:
+            break
         if time.monotonic() > deadline or (stop is not None and stop.requested):
             missing = sorted(k.rsplit("/", 1)[-1] for k in want - have)
+            missing += [f"{n} (config fingerprint)" for n in unconfigured]
             raise TimeoutError(f"not ready after {timeout:.0f} s: {', '.join(missing)}")
         time.sleep(0.005)
     live.close()
@@ -91,7 +103,10 @@ class SimServer:
         report_pub = bus.publisher(keys.sim_report(self.swarm), block=True)
         cmds = bus.subscribe(keys.all_cmds(self.swarm), Command, capacity=64 * M, check=src_matches)
         agents = bus.liveliness(keys.all_alive(self.swarm, "agent"))
-        wait_ready(bus, self.swarm, M, cfg.sim.startup_timeout_s, stop)
+        conf = Announcement(bus, cfg, "sim")
+        gate = SimGate(bus, cfg, conf)
+        wait_ready(bus, self.swarm, M, cfg.sim.startup_timeout_s, stop, gate)
+        gate.close()
         ctrl_pub.put(
             RunControl(
                 header=Header(src="sim", seq=0, stamp=sim.t), event="start", k=0, t=sim.t, pid=os.getpid()
@@ -152,6 +167,7 @@ class SimServer:
             )
         )
         time.sleep(0.2)  # let 'done' reach everyone before the session closes
+        conf.close()
         token.undeclare()
         self.held = sim.held
         log.info("shutting down")

@@ -3,7 +3,10 @@
 swarmrt demo [--out DIR]                      fly the default 3-UAV triangle with link faults
 swarmrt run CONFIG.yaml [--set k=v ...]       spawn sim + agents + supervisor as OS processes
 swarmrt report RUN_DIR                        rebuild metrics.json and plots of a (partial) run folder
+swarmrt replay RUN_DIR [--speed X] [--bus]    play run.mcap back into the live view or onto the bus
 swarmrt sim --config CONFIG.yaml --standalone   the sim alone as MAVLink autopilots (vehicle.backend: mavlink)
+swarmrt agent|sim|supervisor|router ...     one process role (field bring-up, systemd units; see --help)
+swarmrt status|estop|mode ...                the operator's console: who is alive, E-stop, mode requests
 swarmrt bench nmpc|bus|predict|residual|swarm [--json FILE]   benchmarks (print a table, write JSON)
 swarmrt eval prediction|control|formation|noise|horizon|tsne|faults    the paper's tables and figures; the fault table
 swarmrt train predictor|residual|refiner                        learned models (torch)
@@ -103,6 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
         ("run", "swarmrt.run.launch"),
         ("demo", "swarmrt.run.launch"),
         ("report", "swarmrt.run.rebuild"),
+        ("replay", "swarmrt.run.replay"),
         ("pki", "swarmrt.security.commands"),
         ("deploy", "swarmrt.security.commands"),
         ("sim", "sim.mavlink.standalone"),
@@ -112,11 +116,15 @@ def build_parser() -> argparse.ArgumentParser:
         except ModuleNotFoundError:
             continue
         getattr(m, f"add_{name}_parser")(sub)
+    importlib.import_module("swarmrt.run.console").add_parsers(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    console = importlib.import_module("swarmrt.run.console")
+    if console.is_role_command(argv):  # agent, sim, supervisor, router: the role's own argparse
+        return console.run_role(argv)
     if argv[:1] == ["train"] and len(argv) > 1 and argv[1] in TRAINERS:  # each trainer has its own argparse
         return int(importlib.import_module(TRAINERS[argv[1]][0]).main(argv[2:]) or 0)
     args = build_parser().parse_args(argv)

@@ -10,7 +10,8 @@ Handled: ``COMMAND_LONG`` / ``COMMAND_INT`` (ARM_DISARM, DO_SET_MODE, NAV_TAKEOF
 SET_MESSAGE_INTERVAL, REQUEST_MESSAGE, REQUEST_AUTOPILOT_CAPABILITIES; any other command is answered
 ``UNSUPPORTED``), each with a ``COMMAND_ACK``; ``SET_MODE``; ``SET_POSITION_TARGET_LOCAL_NED``;
 ``PARAM_REQUEST_LIST`` / ``PARAM_REQUEST_READ`` / ``PARAM_SET`` (answered with ``PARAM_VALUE``);
-``TIMESYNC``. Unused command parameters may be NaN (MAVSDK sends NaN).
+``TIMESYNC``. Unused command parameters may be NaN (MAVSDK sends NaN). With ``signing_key`` the endpoint
+signs what it sends and takes only messages signed with that key (MAVLink 2 signing; :meth:`signing_counts`).
 
 Telemetry (:mod:`sim.mavlink.telemetry`), each at its own interval, ``SET_MESSAGE_INTERVAL`` honoured
 (0: the default, -1: off), no faster than the endpoint's tick. Nothing here blocks: :meth:`poll` drains the
@@ -29,6 +30,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 from sim.mavlink import telemetry
 from sim.mavlink.autopilot import SimAutopilot
 from sim.mavlink.px4 import decode_mode
+from swarmrt.mavlink_codec import setup_signing
 
 log = logging.getLogger(__name__)
 
@@ -45,6 +47,7 @@ class Endpoint:
         remote: tuple[str, int],
         bind_port: int = 0,
         origin: tuple[float, float, float] = telemetry.DEFAULT_ORIGIN,
+        signing_key: bytes | None = None,
     ) -> None:
         self.ap, self.remote, self.origin = ap, remote, origin
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -53,6 +56,10 @@ class Endpoint:
         self.port = self.sock.getsockname()[1]
         self.mav = mav.MAVLink(None, srcSystem=ap.sysid, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
         self.mav.robust_parsing = True
+        if (
+            signing_key is not None
+        ):  # MAVLink 2 signing required: unsigned / wrong-key messages never acted on
+            setup_signing(self.mav, signing_key)
         self.peers: set[tuple[str, int]] = {remote}
         self.intervals = dict(telemetry.DEFAULT_INTERVALS)  # msg id -> interval [s] (<= 0: off)
         self._due: dict[int, float] = dict.fromkeys(self.intervals, 0.0)
@@ -86,6 +93,17 @@ class Endpoint:
                     continue
                 self.counts["rx"] += 1
                 self._handle(now, m)
+
+    def signing_counts(self) -> dict[str, int]:
+        """With signing: messages accepted signed, refused unsigned, refused with a bad signature (or replayed)."""
+        s = self.mav.signing
+        if s.secret_key is None:
+            return {}
+        return {
+            "signed_ok": s.goodsig_count,
+            "unsigned_rejected": s.reject_count - s.badsig_count,
+            "badsig_rejected": s.badsig_count,
+        }
 
     def send(self, msg) -> None:
         buf = msg.pack(self.mav)

@@ -61,6 +61,7 @@ class Fleet:
         limits: VehicleLimits | None = None,
         seed: int = 0,
         origin: tuple[float, float, float] = DEFAULT_ORIGIN,
+        signing_keys: list[bytes | None] | None = None,
     ) -> None:
         homes = np.asarray(homes, dtype=float)
         n = homes.shape[0]
@@ -78,7 +79,8 @@ class Fleet:
         self.endpoints: list[Endpoint] = []
         try:
             for i, ap in enumerate(self.autopilots):
-                self.endpoints.append(Endpoint(ap, remotes[i], bind_ports[i], origin))
+                key = signing_keys[i] if signing_keys else None
+                self.endpoints.append(Endpoint(ap, remotes[i], bind_ports[i], origin, key))
         except OSError:
             self.close()
             raise

@@ -8,7 +8,8 @@ process publishes what :class:`sim.server.SimServer` publishes (the supervisor c
 the liveliness token, ``RunControl(start)`` once everyone is ready, each tick's true ``DroneState`` (fleet
 snapshot: tick k, t = k dt) and ``SimClock`` (which the MAVLink agents take their tick from), and at the end
 the ``SimReport`` (per UAV: offboard-loss failsafes as failsafe entries, their time and worst drift, and
-refused setpoints and mode requests as ``rejected``) and ``RunControl(done)``.
+refused setpoints and mode requests as ``rejected``; every counter of the autopilot in ``autopilot``) and
+``RunControl(done)``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from swarmrt import logs
 from swarmrt.bus import Bus
 from swarmrt.clock import Rate
 from swarmrt.config import RunConfig
+from swarmrt.configgate import Announcement, SimGate
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +53,10 @@ class MavlinkSimServer:
             clock_pub = bus.publisher(keys.clock(sw), priority="data_high")
             ctrl_pub = bus.publisher(keys.control(sw), block=True)
             report_pub = bus.publisher(keys.sim_report(sw), block=True)
-            wait_ready(bus, sw, M, cfg.sim.startup_timeout_s, stop)
+            conf = Announcement(bus, cfg, "sim")  # the config fingerprint gate, as the bus sim's
+            gate = SimGate(bus, cfg, conf)
+            wait_ready(bus, sw, M, cfg.sim.startup_timeout_s, stop, gate)
+            gate.close()
             ctrl_pub.put(RunControl(header=Header(src="sim", seq=0, stamp=0.0), event="start", k=0, t=0.0,
                                     pid=os.getpid()))  # fmt: skip
             rate, k = Rate(dt), 0
@@ -78,8 +83,14 @@ class MavlinkSimServer:
                     held=0,
                     clamped=0,
                     rejected=a.counts["setpoints_rejected"] + a.counts["modes_rejected"],
+                    autopilot={
+                        **{k: float(v) for k, v in a.counts.items()},
+                        "failsafe_time_s": a.fs_time_s,
+                        "failsafe_worst_drift_m": a.fs_worst_m,
+                        **{k: float(c) for k, c in e.signing_counts().items()},
+                    },
                 )  # fmt: skip
-                for a in aps
+                for a, e in zip(aps, fleet.endpoints, strict=True)
             ]
             log.info("done at tick %d: %s", k_end, "; ".join(f"uav{a.uav} {a.counts}" for a in aps))
             report_pub.put(
@@ -100,6 +111,7 @@ class MavlinkSimServer:
             ctrl_pub.put(RunControl(header=Header(src="sim", seq=1, stamp=k_end * dt), event="done", k=k_end,
                                     t=k_end * dt, pid=os.getpid()))  # fmt: skip
             time.sleep(0.2)
+            conf.close()
             token.undeclare()
         finally:
             fleet.close()

@@ -17,6 +17,7 @@ import logging
 from sim.limits import VehicleLimits
 from sim.mavlink.fleet import Fleet
 from swarmrt.config import ConfigError, RunConfig, load_config
+from swarmrt.mavlink_codec import read_key
 from swarmrt.procargs import Stop
 
 log = logging.getLogger(__name__)
@@ -39,12 +40,16 @@ def fleet_for(cfg: RunConfig) -> Fleet:
         disturbances=cfg.sim.disturbances,
         limits=VehicleLimits(cfg.sim.max_thrust_n, cfg.sim.max_tilt_deg),
         seed=cfg.seed,
+        **({"origin": tuple(v.geo_origin)} if v.geo_origin is not None else {}),
+        signing_keys=[read_key(v.key_file(i)) for i in range(n)] if v.signing_key_file else None,
     )
 
 
 def add_sim_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "sim", help="the simulator alone (--standalone: as MAVLink autopilots)", description=__doc__
+        "sim",
+        help="the simulator process (swarmrt sim --config F --help); --standalone: as MAVLink autopilots",
+        description=__doc__,
     )
     p.add_argument("--config", required=True, help="run config YAML")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="config override")

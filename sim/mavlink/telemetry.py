@@ -17,9 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from sim.mavlink.autopilot import SimAutopilot
 from swarmrt.frames import enu_to_ned
-
-EARTH_R = 6_378_137.0  # WGS-84 equatorial radius [m]
-DEFAULT_ORIGIN = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home (Zurich): lat, lon [deg], alt [m]
+from swarmrt.mavlink_codec import DEFAULT_ORIGIN, geodetic  # noqa: F401  (DEFAULT_ORIGIN re-exported)
 
 M = mav
 DEFAULT_INTERVALS = {
@@ -45,14 +43,6 @@ _SENSORS = (
     | M.MAV_SYS_STATUS_SENSOR_XY_POSITION_CONTROL
     | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
 )
-
-
-def geodetic(origin: tuple[float, float, float], enu: np.ndarray) -> tuple[float, float, float]:
-    """World ENU (3,) [m] -> (lat [deg], lon [deg], alt [m AMSL]) about ``origin`` (flat earth)."""
-    lat0, lon0, alt0 = origin
-    lat = lat0 + math.degrees(enu[1] / EARTH_R)
-    lon = lon0 + math.degrees(enu[0] / (EARTH_R * math.cos(math.radians(lat0))))
-    return lat, lon, alt0 + float(enu[2])
 
 
 def attitude(force_enu: np.ndarray, yaw: float) -> tuple[float, float, float]:

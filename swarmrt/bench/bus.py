@@ -327,8 +327,10 @@ def _quantiles(x: list[float], scale: float = 1e3) -> dict[str, float]:
 
 def measure(transports: list[str], samples: int, max_samples: int, flood: int, rate: float) -> dict[str, Any]:
     """Run every phase for each transport; returns the JSON-ready report."""
+    from tqdm import tqdm
+
     rows: list[dict[str, Any]] = []
-    for name in transports:
+    for name in tqdm(transports, desc="bench bus", unit="transport", file=sys.stderr, disable=None):
         with _Pair(name) as ep:
             slow = _pingpong(ep, samples, 1.0 / rate, warmup=20)
             fast = _pingpong(ep, max_samples, 0.0, warmup=200)
@@ -420,6 +422,11 @@ def write_json_atomic(path: str | Path, obj: Any) -> None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``swarmrt bench bus``."""
+    parser.epilog = (
+        "Duration: about 1 min on the 2-core machine with the defaults (4 transports x (500 ping-pongs at 50 "
+        "Hz = 10 s, 5,000 back-to-back, a 20,000-message flood), from the rates in docs/bench/bus.json). "
+        "Progress bar per transport on stderr when it is a terminal."
+    )
     parser.add_argument("--json", metavar="FILE", help="write the report as JSON (atomically)")
     parser.add_argument("--samples", type=int, default=500, help="ping-pongs at --rate per transport")
     parser.add_argument("--max-samples", type=int, default=5000, help="back-to-back ping-pongs per transport")

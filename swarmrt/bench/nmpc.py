@@ -67,6 +67,11 @@ SWEEP_SCENARIO = [
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "Duration: about 3-4 min on the 2-core machine (12 closed-loop configs, 190 s of solver loops in "
+        "docs/bench/nmpc.json); --horizon-sweep about 0.5 min (20 s, docs/bench/nmpc_horizon.json). Progress "
+        "bar on stderr when it is a terminal."
+    )
     p.add_argument("--json", type=Path, default=None, help="write results to this JSON file")
     p.add_argument(
         "--steps", type=int, default=400, help="receding-horizon steps per loop (default 400 = 20 s)"
@@ -134,7 +139,7 @@ def run_main(args: argparse.Namespace) -> dict:
     solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
     rows = []
     jobs = [(N, M, s) for N, M in CONFIGS for s in solvers]
-    for N, M, s in tqdm(jobs, desc="bench nmpc", unit="loop", file=sys.stderr):
+    for N, M, s in tqdm(jobs, desc="bench nmpc", unit="loop", file=sys.stderr, disable=None):
         rows.append(run_row(overrides(MAIN_SCENARIO, N, s, args.steps, args.seed, n_uav=M), skip_s=1.0))
     for r in rows:
         same = [q for q in rows if q["N"] == r["N"] and q["uavs"] == r["uavs"]]
@@ -153,7 +158,7 @@ def run_main(args: argparse.Namespace) -> dict:
 def run_sweep(args: argparse.Namespace) -> dict:
     rows = []
     steps = int(round(args.duration / DT))
-    for N in tqdm(HORIZONS, desc="horizon sweep", unit="N", file=sys.stderr):
+    for N in tqdm(HORIZONS, desc="horizon sweep", unit="N", file=sys.stderr, disable=None):
         rows.append(run_row(overrides(SWEEP_SCENARIO, N, "rti", steps, args.seed), skip_s=2.0))
         rows[-1]["speedup_vs_baseline"] = None
     return {

@@ -13,6 +13,7 @@ intra-op threads (``--threads``, default 2 = this machine's cores) and numpy's B
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from swarmrt.bench import machine_info
@@ -20,6 +21,12 @@ from swarmrt.predictor.timing import measure
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "Duration: about 1-3 min on an idle 2-core machine with the defaults (docs/bench/predict.json: 15 s "
+        "of timed calls for its 14 rows, 200 each; the refiner rows ours-ddpm/ours-ddim add about 0.5-2 min, "
+        "scaled from docs/bench/prediction_refiner.json). Under load torch's threads make it far slower (over"
+        " 15 min seen on 2026-12-15 at load 9). Progress bar per row on stderr when it is a terminal."
+    )
     p.add_argument("--agents", type=int, default=70, help="agents in the scene (default 70)")
     p.add_argument("--repeats", type=int, default=200, help="timed forward passes per method (default 200)")
     p.add_argument("--threads", type=int, default=2, help="torch intra-op threads (default 2)")
@@ -57,23 +64,29 @@ def _methods(args: argparse.Namespace) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
     from swarmrt.predictor.methods import n_samples, order_key
     from swarmrt.predictor.metrics import protocol
 
     methods = _methods(args)
     rows = []
-    for name in sorted(methods, key=order_key):
+    jobs = [
+        (n, s)
+        for n in sorted(methods, key=order_key)
+        for s in sorted({1, args.samples if n_samples(methods[n]) > 1 else 1})
+    ]
+    for name, s in tqdm(jobs, desc="bench predict", unit="row", file=sys.stderr, disable=None):
         m = methods[name]
-        for s in sorted({1, args.samples if n_samples(m) > 1 else 1}):
-            rows.append(
-                {
-                    "method": name,
-                    "protocol": protocol(s),
-                    "latency_ms": measure(m, args.agents, args.repeats, samples=s if s > 1 else 0),
-                    "params_m": float(getattr(m, "params_m", 0.0) or 0.0),
-                    "trained": bool(getattr(m, "trained", False)),
-                }
-            )
+        rows.append(
+            {
+                "method": name,
+                "protocol": protocol(s),
+                "latency_ms": measure(m, args.agents, args.repeats, samples=s if s > 1 else 0),
+                "params_m": float(getattr(m, "params_m", 0.0) or 0.0),
+                "trained": bool(getattr(m, "trained", False)),
+            }
+        )
     threads = f"torch intra-op threads {args.threads}; numpy BLAS default"
     print(
         f"{'method':<14} {'protocol':<13} {'params (M)':>10} {'median ms':>10} {'p90 ms':>8}"

@@ -29,6 +29,11 @@ JSON_NAMES = {"zero": "dnmpc", "gp": "gp", "dnn": "dnn", "gpt": "gpt", "diffusio
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "Duration: about 2 min on the 2-core machine with the defaults (docs/bench/residual.json: 98 s of "
+        "timed calls, 14 rows x 200); --realtime adds the --realtime-s run and its start-up (about 30 s). "
+        "Progress bar per row on stderr when it is a terminal."
+    )
     p.add_argument("--agents", type=int, default=70, help="batch size of the batched row (default 70)")
     p.add_argument("--repeats", type=int, default=200, help="timed calls per row (default 200)")
     p.add_argument("--threads", type=int, default=1, help="torch intra-op threads (default 1)")
@@ -135,11 +140,13 @@ def run(args: argparse.Namespace) -> int:
         limits = threadpool_limits(args.threads)
     except ImportError:
         limits = None
-    for name, model in models(args.ckpt_dir):
-        for b in (1, args.agents):
-            lat = measure(model, b, args.repeats, args.data)
-            rows.append({"method": name, "agents": b, "latency_ms": lat})
-            print(f"  {name:<8} agents={b:<3} median {lat['median']:7.3f} ms   p90 {lat['p90']:7.3f} ms")
+    from tqdm import tqdm
+
+    jobs = [(name, model, b) for name, model in models(args.ckpt_dir) for b in (1, args.agents)]
+    for name, model, b in tqdm(jobs, desc="bench residual", unit="row", file=sys.stderr, disable=None):
+        lat = measure(model, b, args.repeats, args.data)
+        rows.append({"method": name, "agents": b, "latency_ms": lat})
+        tqdm.write(f"  {name:<8} agents={b:<3} median {lat['median']:7.3f} ms   p90 {lat['p90']:7.3f} ms")
     if limits is not None:
         limits.unregister()
     out = {

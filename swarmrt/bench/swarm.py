@@ -64,6 +64,10 @@ def _sizes(text: str) -> list[int]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "Duration: about 1 min on the 2-core machine for --sizes 3,10,30 (33 s of runs in "
+        "docs/bench/swarm.json, plus start-up). Progress bar on stderr when it is a terminal."
+    )
     p.add_argument(
         "--sizes", type=_sizes, default=[3, 10, 30], help="comma list of swarm sizes (default 3,10,30)"
     )
@@ -357,7 +361,7 @@ def run(args: argparse.Namespace) -> int:
 
     root = args.out or Path("runs") / f"{time.strftime('%Y%m%d-%H%M%S')}-bench-swarm"
     rows = []
-    bar = tqdm(args.sizes, desc="bench swarm", unit="run", file=sys.stderr)
+    bar = tqdm(args.sizes, desc="bench swarm", unit="run", file=sys.stderr, disable=None)
     for m in bar:
         bar.set_postfix_str(f"M={m}")
         rows.append(run_size(m, args, root / f"size-{m}"))

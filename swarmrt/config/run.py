@@ -280,6 +280,21 @@ def format_validation_error(exc: ValidationError) -> str:
     return "; ".join(lines)
 
 
+def read_yaml_mapping(path: str | Path, what: str = "file") -> dict:
+    """The YAML mapping in ``path``; a :class:`ConfigError` naming the file when it is missing, not YAML, or
+    not a mapping at the top."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{what} not found: {path}")
+    try:
+        tree = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    if not isinstance(tree, dict):
+        raise ConfigError(f"{path}: top level must be a mapping")
+    return tree
+
+
 def load_config(
     path: str | Path | None = None, overrides: list[str] | None = None, preset: str | None = None
 ) -> RunConfig:
@@ -289,15 +304,7 @@ def load_config(
         text = resources.files("swarmrt.presets").joinpath(f"{preset}.yaml").read_text()
         tree = yaml.safe_load(text) or {}
     if path is not None:
-        path = Path(path)
-        if not path.is_file():
-            raise ConfigError(f"config file not found: {path}")
-        try:
-            tree = yaml.safe_load(path.read_text()) or {}
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}: not valid YAML: {exc}") from None
-        if not isinstance(tree, dict):
-            raise ConfigError(f"{path}: top level must be a mapping")
+        tree = read_yaml_mapping(path, "config file")
     for key, value in parse_overrides(overrides):
         _set_dotted(tree, key, value)
     try:

@@ -12,7 +12,10 @@ its local port ``bind_base + i`` (0: any free port), so the agent connects with 
 
 Frames: every autopilot's LOCAL_NED has its own origin. ``origins`` gives UAV i's origin in the swarm's
 common world ENU frame [m] (one ``[x, y, z]`` per UAV); None: each UAV's start position on the ground
-(scenario start xy, z = 0), which is where the simulated autopilots boot.
+(scenario start xy, z = 0), which is where the simulated autopilots boot. Or ``geo_origin`` (lat, lon, alt): a
+geodetic origin shared by the swarm; each agent then computes its autopilot's LOCAL_NED origin from the
+autopilot's HOME_POSITION (flat earth, :mod:`swarmrt.mavlink_codec`) and ``origins`` only places the simulated
+homes.
 """
 
 from __future__ import annotations
@@ -37,9 +40,23 @@ class VehicleSection(BaseModel):
     heartbeat_timeout_s: float = Field(2.0, gt=0.0, le=10.0)
     tick_s: float = Field(0.01, gt=0.0, le=0.05, description="the simulated autopilots' tick [s]")
     origins: list[tuple[float, float, float]] | None = None
+    signing_key_file: str | None = Field(
+        None,
+        description="MAVLink 2 signing required, UAV i's key in this file ({uav} = i; 64 hex digits, "
+        "mode 0600, provisioned out of band); None: unsigned",
+    )
+    geo_origin: tuple[float, float, float] | None = Field(
+        None,
+        description="shared geodetic origin of world ENU (lat, lon [deg], alt [m AMSL]): the agents take "
+        "each LOCAL_NED origin from HOME_POSITION instead of origins; the simulated autopilots use it too",
+    )
 
     def port(self, uav: int) -> int:
         return self.remote_base + uav
+
+    def key_file(self, uav: int) -> str:
+        """UAV ``uav``'s signing key file (``signing_key_file`` formatted with ``uav``)."""
+        return str(self.signing_key_file).format(uav=uav)
 
     def url_for(self, uav: int) -> str:
         return self.url.format(port=self.port(uav))

@@ -79,7 +79,12 @@ def add_parser(sub) -> None:
         description="The paper's six scenarios (Table II) flown in closed loop by our simulator.",
     )
     dsub = p.add_subparsers(dest="dataset_cmd", required=True)
-    g = dsub.add_parser("generate", help="fly every scenario and write CSV + manifest (progress bar)")
+    g = dsub.add_parser(
+        "generate",
+        help="fly every scenario and write CSV + manifest (progress bar)",
+        description="Fly the six scenarios in closed loop and write the dataset (CSV + manifest). Duration: about "
+        "1.5 min on the 2-core machine (91 s with --jobs 2, docs/BENCHMARKS.md). Progress bar on stderr.",
+    )
     g.add_argument("--out", type=Path, required=True, help="dataset folder")
     g.add_argument("--seed", type=int, default=0, help="seed of paths, disturbances and links (default 0)")
     g.add_argument(

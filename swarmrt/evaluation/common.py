@@ -125,11 +125,13 @@ def run_cases(cases: list[Case], jobs: int, desc: str) -> list[dict[str, Any]]:
     from tqdm import tqdm
 
     if jobs <= 1:
-        return [run_case(c) for c in tqdm(cases, desc=desc, unit="run", file=sys.stderr)]
+        return [run_case(c) for c in tqdm(cases, desc=desc, unit="run", file=sys.stderr, disable=None)]
     ctx = multiprocessing.get_context("spawn")  # never fork a process that holds torch state
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         futs = [pool.submit(run_case, c) for c in cases]
-        for _ in tqdm(as_completed(futs), total=len(futs), desc=desc, unit="run", file=sys.stderr):
+        for _ in tqdm(
+            as_completed(futs), total=len(futs), desc=desc, unit="run", file=sys.stderr, disable=None
+        ):
             pass
         return [f.result() for f in futs]
 

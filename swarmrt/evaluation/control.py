@@ -68,6 +68,12 @@ def plot(rows: list[dict], path) -> None:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "Duration: about 1 h on the 2-core machine with the defaults (4 scenarios x 6 methods x 10 seeds x 30"
+        " s, --jobs 2; extrapolated from one 3 s trial per method with this module's own cases, measured "
+        "2026-12-15 on the 2-core machine under load, so rather an upper bound). Progress bar with ETA on "
+        "stderr when it is a terminal."
+    )
     add_common_arguments(p, duration=30.0)
     p.add_argument("--scenarios", default="U,L,F,R", help="comma list of U, L, F, R (default all)")
 

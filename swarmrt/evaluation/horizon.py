@@ -79,6 +79,12 @@ def plot(rows: list[dict], path) -> None:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "Duration: about 1.5 h on the 2-core machine with the defaults (7 horizons x dnmpc, dm x 10 seeds x "
+        "60 s, --jobs 2; dm at N >= 24 dominates; extrapolated from one 3 s trial per method with this "
+        "module's own cases, measured 2026-12-15 on the 2-core machine under load, so rather an upper bound)."
+        " Progress bar with ETA on stderr when it is a terminal."
+    )
     add_common_arguments(p, duration=60.0, methods=("dnmpc", "dm"))
     p.add_argument(
         "--horizons", default=",".join(map(str, HORIZONS)), help="comma list of N (default %(default)s)"

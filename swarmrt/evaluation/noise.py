@@ -116,6 +116,12 @@ def reduce_trial(r: dict, dt: float) -> dict:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "Duration: about 20-40 min on the 2-core machine with the defaults (2 noise kinds x 6 methods x 10 "
+        "seeds x 20 s, --jobs 2, extrapolated from the per-method cost of eval control's 3 s trials under "
+        "load; the models' training on 10 s of data comes on top and was not timed). Progress bar with ETA on"
+        " stderr when it is a terminal."
+    )
     add_common_arguments(p, duration=20.0)
     p.add_argument("--train-s", type=float, default=10.0, help="seconds of 20 Hz training data (default 10)")
     p.add_argument("--work", type=Path, default=Path("runs/eval-noise"), help="where the models are trained")

@@ -100,8 +100,12 @@ def _rows(name: str, method, w: Windows, samples: int) -> list[dict]:
 
 def _evaluate(windows: dict[str, Windows], methods: dict, samples: int = 20, scene_methods=None) -> dict:
     """{dataset: rows}; ``scene_methods(ds_name) -> {name: method}`` adds per-dataset methods (ETH/UCY)."""
+    from tqdm import tqdm
+
     table = {}
-    for ds_name, w in windows.items():
+    for ds_name, w in tqdm(
+        windows.items(), desc="eval prediction", unit="dataset", file=sys.stderr, disable=None
+    ):
         ms = {**methods, **(scene_methods(ds_name) if scene_methods else {})}
         rows = []
         for m_name in sorted(ms, key=order_key):
@@ -143,6 +147,12 @@ def collect(data: Path | None, real: Path | None, stride_real: int = 1) -> dict[
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "Duration: about 5-10 min on an idle 2-core machine for --data on our dataset (about 1,100 test "
+        "windows; estimated from the per-call latencies in docs/bench/prediction_refiner.json, where the "
+        "refiner rows ours-ddpm/ours-ddim dominate); --real adds the real sets. Under load torch's threads "
+        "make it far slower. Progress bar per dataset on stderr when it is a terminal."
+    )
     p.add_argument("--data", type=Path, default=None, help="our dataset folder (test split)")
     p.add_argument("--real", type=Path, default=None, help="real recordings root, e.g. ../shared/data/real")
     p.add_argument(

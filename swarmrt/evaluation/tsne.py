@@ -41,6 +41,11 @@ def energy_distance(x: np.ndarray, y: np.ndarray) -> float:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "Duration: about 4 min on the 2-core machine with the defaults (10 subsets x 500 windows x 4 models, "
+        "then one t-SNE; measured 2026-12-15 under load: 229 s on a 1,200-frame dataset, whose test split "
+        "already has more than 500 windows). Progress bar with ETA on stderr when it is a terminal."
+    )
     p.add_argument("--data", type=Path, required=True, help="dataset folder (its test split is used)")
     p.add_argument("--methods", default="gp,dnn,gpt,dm", help="comma list (default gp,dnn,gpt,dm)")
     p.add_argument("--ckpt-dir", type=Path, default=None, help="folder with <model>.pt (default: shipped)")
@@ -70,7 +75,10 @@ def run(args: argparse.Namespace) -> int:
     runs = [(name, model, None) for name, model in models.items()]
     if "dm" in models:  # a generative model is also shown as what it generates: one sample per window
         runs.append(("dm-sample", models["dm"], 1))
-    trials = [_score(runs, w, T, args.points, seed) for seed in range(args.seeds)]
+    from tqdm import tqdm
+
+    seeds = tqdm(range(args.seeds), desc="eval tsne", unit="subset", file=sys.stderr, disable=None)
+    trials = [_score(runs, w, T, args.points, seed) for seed in seeds]
     rows = [
         {
             "method": name,

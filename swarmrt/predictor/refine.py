@@ -246,7 +246,13 @@ def refiner_from_checkpoint(
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="swarmrt train refiner", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="swarmrt train refiner",
+        description=__doc__.splitlines()[0],
+        epilog="Duration: about 15-30 min on the 2-core machine on the full dataset (measured 2026-12-15 under "
+        "load: about 2 min on a 1,200-frame subset for 20 or 60 steps alike, nearly all of it the validation and "
+        "test sampling, which grows with the number of windows). Progress bar on stderr (--quiet: none).",
+    )
     ap.add_argument("--predictor", required=True, type=Path, help="trained predictor checkpoint")
     ap.add_argument("--data", required=True, type=Path, help="dataset directory")
     ap.add_argument("--out", required=True, type=Path, help="refiner checkpoint to write")

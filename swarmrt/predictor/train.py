@@ -244,7 +244,13 @@ def load_training_windows(a: argparse.Namespace):
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="swarmrt train predictor", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(
+        prog="swarmrt train predictor",
+        description=__doc__.splitlines()[0],
+        epilog="Duration: about 30 min on the 2-core machine for 100 epochs of the decoupled model on the full "
+        "dataset, --threads 1 (measured 2026-12-15 under load: 2.7 s per epoch on a 1,200-frame subset, scaled "
+        "by the 8,000 frames). Progress bar on stderr (--quiet: none).",
+    )
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--data", type=Path, help="our dataset directory")
     src.add_argument("--eth-ucy", type=Path, help="ETH/UCY leave-one-out root (../shared/data/real/eth_ucy)")

@@ -71,7 +71,9 @@ def parser() -> argparse.ArgumentParser:
         prog="swarmrt train residual",
         description="Fit a residual-dynamics model Delta-hat (paper §III-B) on a swarmrt dataset and write its "
         "checkpoint. Prints val/test force RMSE [N] against the zero model and against holding the last "
-        "observed Delta.",
+        "observed Delta. Duration on the 2-core machine, one thread, the full dataset: gp about 30-45 s, dnn about "
+        "30 s, gpt about 2.5 min, diffusion about 6 min (swarmrt/residual/checkpoints/README.md and the "
+        "checkpoints' fit_s). Progress bars on stderr (--no-progress: none).",
     )
     p.add_argument("--model", required=True, choices=list(MODELS), help="which residual model to fit")
     p.add_argument(

@@ -11,7 +11,6 @@ atomically.
 
 from __future__ import annotations
 
-import base64
 import html
 import json
 import tempfile
@@ -22,6 +21,10 @@ import numpy as np
 from swarmrt.config import load_config
 from swarmrt.fileio import atomic_write_text
 from swarmrt.run.html_links import plot_links, read_link_series
+from swarmrt.run.html_page import badge, page
+from swarmrt.run.html_page import fmt as _f
+from swarmrt.run.html_page import img as _img
+from swarmrt.run.html_page import table as _table
 from swarmrt.run.mcaplog import RUN_MCAP, mcap_files
 from swarmrt.run.runlog import METRICS_JSON, TICKS_CSV, read_ticks_csv
 
@@ -32,33 +35,12 @@ VERDICT_COLOURS = {
     "incomplete": "#6b7280",
     "safety_violation": "#b91c1c",
 }
-_CSS = """body{font-family:system-ui,sans-serif;margin:2em auto;max-width:1100px;color:#111}
-h1{font-size:1.5em}h2{border-bottom:1px solid #ddd;padding-bottom:.2em;margin-top:1.6em}
-table{border-collapse:collapse;font-size:.9em}td,th{border:1px solid #ccc;padding:.25em .6em;text-align:right}
-th{background:#f3f4f6}td.l,th.l{text-align:left}.verdict{color:#fff;padding:.3em .8em;border-radius:.3em}
-#plots{display:grid;grid-template-columns:1fr 1fr;gap:1em}figure{margin:0}figure img{max-width:100%;border:1px solid #eee}pre{background:#f8f8f8;padding:1em;
-overflow:auto;font-size:.85em}.warning{color:#b7791f}.error,.fatal{color:#b91c1c}"""
-
-
-def _f(v, fmt: str = ".3f") -> str:
-    if v is None or (isinstance(v, float) and not np.isfinite(v)):
-        return "–"
-    return format(v, fmt) if isinstance(v, int | float) and not isinstance(v, bool) else html.escape(str(v))
 
 
 def _get(d, *path):
     for p in path:
         d = d.get(p) if isinstance(d, dict) else None
     return d
-
-
-def _table(head: list[str], rows: list[list[str]], left: int = 1) -> str:
-    th = "".join(f'<th class="{"l" if i < left else ""}">{html.escape(h)}</th>' for i, h in enumerate(head))
-    body = "".join(
-        "<tr>" + "".join(f'<td class="{"l" if i < left else ""}">{c}</td>' for i, c in enumerate(r)) + "</tr>"
-        for r in rows
-    )
-    return f"<table><tr>{th}</tr>{body}</table>"
 
 
 def _per_uav(m: dict) -> str:
@@ -102,11 +84,6 @@ def _events(m: dict, logs: list[tuple[float, str, str, str]]) -> str:
     cells = [[_f(t, ".2f"), f'<span class="{lvl}">{lvl}</span>', html.escape(n), html.escape(msg)]
              for t, lvl, n, msg in rows]  # fmt: skip
     return _table(["t [s]", "level", "source", "event"], cells, left=4) if cells else "<p>No events.</p>"
-
-
-def _img(path: Path, caption: str) -> str:
-    data = base64.b64encode(path.read_bytes()).decode("ascii")
-    return f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}"><figcaption>{html.escape(caption)}</figcaption></figure>'
 
 
 def _plots(run_dir: Path, m: dict) -> tuple[str, list]:
@@ -157,12 +134,12 @@ def write_html_report(run_dir: Path) -> Path:
         ("clock", _f(m.get("clock"))), ("decode errors", _f(m.get("decode_errors"), "d")),
     ]])  # fmt: skip
     config = (run_dir / "config.yaml").read_text()
-    page = (
-        f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>swarmrt run {html.escape(run_dir.name)}</title>'
-        f"<style>{_CSS}</style></head><body><h1>swarmrt run <code>{html.escape(run_dir.name)}</code></h1>"
-        f'<p><span class="verdict" style="background:{colour}">{html.escape(verdict)}</span> '
-        f"{html.escape(str(m.get('verdict_reason', '')))}</p>{summary}"
+    name = html.escape(run_dir.name)
+    body = (
+        f"<p>{badge(verdict, colour)} {html.escape(str(m.get('verdict_reason', '')))}</p>{summary}"
         f'<h2>Per UAV</h2>{_per_uav(m)}<h2>Links</h2>{_links(m)}<h2>Plots</h2><div id="plots">{figures}</div>'
-        f"<h2>Events</h2>{_events(m, logs)}<h2>Config</h2><pre>{html.escape(config)}</pre></body></html>\n"
+        f"<h2>Events</h2>{_events(m, logs)}<h2>Config</h2><pre>{html.escape(config)}</pre>"
     )
-    return atomic_write_text(run_dir / REPORT_HTML, page)
+    return atomic_write_text(
+        run_dir / REPORT_HTML, page(f"swarmrt run {run_dir.name}", f"swarmrt run <code>{name}</code>", body)
+    )

@@ -84,6 +84,26 @@ def free_ports(n: int, udp: bool = False) -> list[int]:
     return ports
 
 
+def free_udp_range(n: int) -> int:
+    """A port p with p .. p+n-1 all free for UDP on 127.0.0.1 now (the MAVLink endpoints of n UAVs)."""
+    for _ in range(50):
+        base = free_ports(1, udp=True)[0]
+        if base + n > 65000:
+            continue
+        socks: list[socket.socket] = []
+        try:
+            for i in range(n):
+                socks.append(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
+                socks[-1].bind(("127.0.0.1", base + i))
+            return base
+        except OSError:
+            continue
+        finally:
+            for t in socks:
+                t.close()
+    raise RuntimeError(f"no range of {n} free UDP ports on 127.0.0.1")
+
+
 def tail(path: Path, n: int = 25) -> str:
     try:
         return "\n".join(path.read_text(errors="replace").splitlines()[-n:])

@@ -10,13 +10,16 @@ data model, its own viewer and would need a second encoding of everything.
 Channels are advertised when they first carry a message; a client that connects late gets every channel
 advertised so far, a client that goes away costs nothing (the server drops its queue). Messages go out
 through the server's per-client queues on its own threads: ``put`` does not wait for a client. Binds to
-``127.0.0.1`` unless told otherwise (``supervisor.live_host``).
+``127.0.0.1`` unless told otherwise (``supervisor.live_host``). A replay (:mod:`swarmrt.run.replay`)
+advertises every channel first (:meth:`LiveView.declare`) and waits for a client's first subscription
+(:meth:`LiveView.wait_subscribed`) so that the viewer sees the run from its start.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import threading
 
 from swarmrt.run.mcaplog import SCHEMAS
 
@@ -31,7 +34,11 @@ class LiveView:
 
         self._fg = foxglove
         self.ctx = foxglove.Context()  # its own context: nothing else of the process logs to it
-        self.server = foxglove.start_server(name=name, host=host, port=port, context=self.ctx)
+        self.subscribed = threading.Event()  # set on any client's first subscription (server thread)
+        listener = _listener(foxglove, self.subscribed)
+        self.server = foxglove.start_server(
+            name=name, host=host, port=port, context=self.ctx, server_listener=listener
+        )
         self.host, self.port = host, int(self.server.port)
         self._chans: dict[str, object] = {}
         self._schemas = {
@@ -42,6 +49,10 @@ class LiveView:
 
     def put(self, topic: str, schema: str | None, data: bytes, log_time_ns: int) -> None:
         """One message of ``topic``: JSON with the named schema, or (``schema`` None) a msgpack wire message."""
+        self.declare(topic, schema).log(data, log_time=log_time_ns)
+
+    def declare(self, topic: str, schema: str | None):
+        """The channel of ``topic`` (advertised to the clients when made); ``schema`` as in :meth:`put`."""
         ch = self._chans.get(topic)
         if ch is None:
             if schema is None:
@@ -52,10 +63,24 @@ class LiveView:
                     topic, message_encoding="json", schema=self._schemas[schema], context=self.ctx
                 )
             self._chans[topic] = ch
-        ch.log(data, log_time=log_time_ns)
+        return ch
+
+    def wait_subscribed(self, timeout: float | None) -> bool:
+        """Wait up to ``timeout`` s (None: for ever) for a client to subscribe to a channel."""
+        return self.subscribed.wait(timeout)
 
     def close(self) -> None:
         """Stop the server (idempotent)."""
         if self.server is not None:
             self.server.stop()
             self.server = None
+
+
+def _listener(foxglove, subscribed: threading.Event):
+    """A ``foxglove.ServerListener`` that only notes (in ``subscribed``) that a client subscribed."""
+
+    class Listener(foxglove.ServerListener):
+        def on_subscribe(self, client, channel) -> None:
+            subscribed.set()
+
+    return Listener()

@@ -313,14 +313,26 @@ def _finite(v) -> float | None:
 def read_messages(path: Path) -> Iterator[tuple[str, int, int, bytes]]:
     """``(topic, log_time_ns, publish_time_ns, data)`` of every message of ``path`` in file order, also of a
     file whose writer was killed (read up to its last whole record; the rest is left out)."""
+    for topic, _, log_ns, pub_ns, data in read_records(path):
+        yield topic, log_ns, pub_ns, data
+
+
+def read_records(path: Path) -> Iterator[tuple[str, str | None, int, int, bytes]]:
+    """As :func:`read_messages`, with each message's schema name second (None: a raw msgpack channel)."""
     with open(path, "rb") as f:
         it = NonSeekingReader(f).iter_messages(log_time_order=False)
         while True:
             try:
-                _, ch, msg = next(it)
+                schema, ch, msg = next(it)
             except StopIteration:
                 return
             except (McapError, EOFError, ValueError, struct.error) as exc:
                 log.info("%s ends early (%s): read up to its last whole chunk", path, type(exc).__name__)
                 return
-            yield ch.topic, msg.log_time, msg.publish_time, msg.data
+            yield (
+                ch.topic,
+                (schema.name if schema is not None and ch.schema_id else None),
+                msg.log_time,
+                msg.publish_time,
+                msg.data,
+            )

@@ -55,16 +55,18 @@ def main(bus_cfg: BusConfig, swarm: str = "default", poll_s: float = 0.1) -> int
     return 0
 
 
-if __name__ == "__main__":
+def cli(argv: list[str] | None = None, prog: str = "python -m swarmrt.run.router") -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m swarmrt.run.router",
-        description="ground-station zenoh router for a swarmrt deployment",
+        prog=prog,
+        description="The ground-station zenoh router: every process of a deployment is a client of it "
+        "(deploy/zenoh/router.json5, or the TLS router config of `swarmrt deploy acl --router`). Runs until "
+        "SIGINT/SIGTERM.",
     )
     parser.add_argument("--zenoh-config", default=None, help="router JSON5 (e.g. deploy/zenoh/router.json5)")
     parser.add_argument("--listen", action="append", default=[], help="endpoint, e.g. tcp/0.0.0.0:7447")
     parser.add_argument("--swarm", default="default", help="swarm id of the liveliness token")
     logs.add_argument(parser)
-    ns = parser.parse_args()
+    ns = parser.parse_args(argv)
     logs.setup(ns.log_level, role="router")
     init_zenoh_log("warn")
     try:
@@ -72,4 +74,8 @@ if __name__ == "__main__":
         keys.swarm_prefix(ns.swarm)
     except ValueError as exc:
         parser.error(str(exc))
-    sys.exit(main(cfg, ns.swarm))
+    return main(cfg, ns.swarm)
+
+
+if __name__ == "__main__":
+    sys.exit(cli())

@@ -52,7 +52,9 @@ from bus_schemas import (
 from swarmrt import logs
 from swarmrt.bus import Bus
 from swarmrt.config import RunConfig, dump_config
+from swarmrt.configgate import BEACON_S, Announcement, drifted
 from swarmrt.fileio import atomic_write_json, atomic_write_text
+from swarmrt.fingerprint import config_fingerprint
 from swarmrt.procargs import ProcessArgs, Stop, add_common, die_with_parent, resolve
 from swarmrt.run.mcaplog import McapLog, next_path
 from swarmrt.run.recorder import Recorder
@@ -60,6 +62,7 @@ from swarmrt.run.report import assemble, gaps, judge
 from swarmrt.run.runlog import METRICS_JSON, write_run_folder
 from swarmrt.runcontrol import ControlSource, trusted_control
 from swarmrt.security.src import src_matches
+from swarmrt.timesync import TimeServer, clock_section
 
 log = logging.getLogger("swarmrt.run.supervisor")  # not __name__: it runs as __main__
 ALIVE_EVERY_S = 0.005  # liveliness is looked at this often (wall; a drain of its ring, cheap)
@@ -73,6 +76,9 @@ class Supervisor:
         self.M, self.K = self.scenario.n_uav, cfg.steps
         self.reports: dict[int, AgentReport] = {}
         self.statuses: dict[int, AgentStatus] = {}
+        self._clock_warned: set[int] = set()  # agents whose host clock is off by more than timesync.WARN_MS
+        self._fingerprint = config_fingerprint(cfg)  # the swarm's reference (swarmrt.configgate)
+        self.config_mismatches: dict[str, str] = {}  # process -> the other fingerprint it announced
         self.sim_report: dict[int, SimReport] = {}  # the sim's final report, by part
         self.ctrl = ControlSource.from_env()
         self.previous = self._previous_metrics()
@@ -145,6 +151,8 @@ class Supervisor:
             requests = [bus.subscribe(keys.mode(sw), ModeRequest, capacity=64, check=chk),
                         bus.subscribe(keys.estop(sw), EStop, capacity=64)]  # fmt: skip
         token = bus.declare_token(keys.alive(sw, "supervisor", "supervisor"))
+        conf = Announcement(bus, self.cfg, "supervisor", beacon_s=BEACON_S)  # the reference config
+        clock_ref = TimeServer(bus, sw)  # the reference clock: answers the agents' pings
         ready = bus.declare_token(keys.alive(sw, "ready", "supervisor"))
         live = self.rec.live
         now = time.monotonic()
@@ -240,6 +248,8 @@ class Supervisor:
         self._tally(subs)
         rc = self._write(self.decode_errors, self._wall())
         ready.undeclare()
+        conf.close()
+        clock_ref.close()
         token.undeclare()
         tokens.close()
         log.info("shutting down (exit %d)", rc)
@@ -290,6 +300,11 @@ class Supervisor:
 
     def _liveliness(self, keys_up: set[str]) -> None:
         """Update the agents (and the sim) that are up from the live tokens; log and record changes."""
+        for name, fp in drifted(keys_up, self._fingerprint).items():  # refused by the sim / themselves
+            if self.config_mismatches.get(name) != fp:
+                self.config_mismatches[name] = fp
+                log.error("%s loaded another config (fingerprint %s, ours %s): it is refused before take-off; "
+                          "its log names the keys", name, fp, self._fingerprint)  # fmt: skip
         up, sim = set(), False
         for key in keys_up:
             try:
@@ -400,6 +415,10 @@ class Supervisor:
                 "supervisor_restarts": restarts,
                 "supervisor_bus_overwritten": self.overwritten,
                 "security": self._security(),
+                "config_fingerprint": self._fingerprint,
+                "config_mismatches": dict(self.config_mismatches),
+                "host_clocks": clock_section(self.statuses, self._clock_warned),
+                "vehicle": self._vehicle(),
             },
         )
         return judge(m, self.cfg)
@@ -414,6 +433,22 @@ class Supervisor:
         drops += sum(r.src_mismatch_dropped for r in self.reports.values())
         on = self.cfg.security.enabled
         return {"tls": on, "acl": on, "src_mismatch_dropped": drops}
+
+    def _vehicle(self) -> dict:
+        """``metrics.json``'s ``vehicle``: ``backend``, ``flavour`` (MAVLink only) and ``per_uav`` (``"uav0"``
+        ...: ``agent``, the vehicle's counters from the agent's final report, and ``autopilot``, those of the
+        simulated autopilot from the sim's report; each absent where it sent none)."""
+        v = self.cfg.vehicle
+        per: dict[str, dict] = {}
+        for uav, r in sorted(self.reports.items()):
+            if r.vehicle_counts:
+                per.setdefault(f"uav{uav}", {})["agent"] = dict(r.vehicle_counts)
+        for part in sorted(self.sim_report):
+            for u in self.sim_report[part].uavs:
+                if u.autopilot:
+                    per.setdefault(f"uav{u.uav}", {})["autopilot"] = dict(u.autopilot)
+        out = {"backend": v.backend, "per_uav": dict(sorted(per.items(), key=lambda kv: int(kv[0][3:])))}
+        return out | ({"flavour": v.flavour} if v.backend == "mavlink" else {})
 
     def _checkpoint(self, status: str) -> dict:
         m = self._metrics(status, self.decode_errors, self._wall())
@@ -458,12 +493,19 @@ def main(pa: ProcessArgs, out: Path) -> int:
         return Supervisor(pa.cfg, bus, out).run(stop)
 
 
-if __name__ == "__main__":
-    die_with_parent()
+def cli(argv: list[str] | None = None, prog: str = "python -m swarmrt.run.supervisor") -> int:
     parser = argparse.ArgumentParser(
-        prog="python -m swarmrt.run.supervisor", description="swarmrt supervisor"
+        prog=prog,
+        description="The supervisor (ground station): records the run into --out (ticks.csv, metrics.json, "
+        "run.mcap, plots), judges it (verdict) and is the reference of the swarm's config fingerprint: a "
+        "process whose config differs is refused before take-off. Exits 4 when the run is incomplete.",
     )
     add_common(parser)
     parser.add_argument("--out", type=Path, required=True, help="run folder to write (resumed if it has one)")
-    ns = parser.parse_args()
-    sys.exit(main(resolve(ns, role="supervisor"), ns.out))
+    ns = parser.parse_args(argv)
+    return main(resolve(ns, role="supervisor"), ns.out)
+
+
+if __name__ == "__main__":
+    die_with_parent()
+    sys.exit(cli())

@@ -56,11 +56,19 @@ def role_grants(swarm: str, n_uav: int) -> dict[str, dict[str, list[str]]]:
     grants: dict[str, dict[str, list[str]]] = {}
     for i in range(n_uav):
         grants[agent_name(i)] = {
-            "put": [keys.plan(swarm, i), keys.cmd(swarm, i), keys.status(swarm, i), keys.report(swarm, i)],
+            "put": [
+                keys.plan(swarm, i),
+                keys.cmd(swarm, i),
+                keys.status(swarm, i),
+                keys.report(swarm, i),
+                keys.config(swarm, f"uav{i}"),
+                keys.time_ping(swarm, f"uav{i}"),
+            ],
             "token": [
                 keys.alive(swarm, "agent", f"uav{i}"),
                 keys.alive(swarm, "ready", f"uav{i}"),
                 keys.alive(swarm, "commanding", f"uav{i}"),
+                _config_token(swarm, f"uav{i}"),
             ],
             "read": [
                 keys.state(swarm, i),
@@ -70,16 +78,33 @@ def role_grants(swarm: str, n_uav: int) -> dict[str, dict[str, list[str]]]:
                 keys.estop(swarm),
                 keys.clock(swarm),
                 keys.metrics(swarm),
+                keys.config(swarm, "supervisor"),
+                keys.time_pong(swarm, f"uav{i}"),
             ],
         }
     grants["sim"] = {
-        "put": [keys.all_states(swarm), keys.clock(swarm), keys.control(swarm), keys.sim_report(swarm)],
-        "token": [keys.alive(swarm, "sim", "sim")],
-        "read": [keys.all_cmds(swarm), keys.estop(swarm), keys.mode(swarm)],
+        "put": [
+            keys.all_states(swarm),
+            keys.clock(swarm),
+            keys.control(swarm),
+            keys.sim_report(swarm),
+            keys.config(swarm, "sim"),
+        ],
+        "token": [keys.alive(swarm, "sim", "sim"), _config_token(swarm, "sim")],
+        "read": [keys.all_cmds(swarm), keys.estop(swarm), keys.mode(swarm), keys.all_configs(swarm)],
     }
     grants["supervisor"] = {
-        "put": [keys.metrics(swarm), keys.control(swarm)],
-        "token": [keys.alive(swarm, "supervisor", "supervisor"), keys.alive(swarm, "ready", "supervisor")],
+        "put": [
+            keys.metrics(swarm),
+            keys.control(swarm),
+            keys.config(swarm, "supervisor"),
+            _p(swarm, "time", "pong", "*"),
+        ],
+        "token": [
+            keys.alive(swarm, "supervisor", "supervisor"),
+            keys.alive(swarm, "ready", "supervisor"),
+            _config_token(swarm, "supervisor"),
+        ],
         "read": [
             keys.all_states(swarm),
             keys.all_plans(swarm),
@@ -90,14 +115,28 @@ def role_grants(swarm: str, n_uav: int) -> dict[str, dict[str, list[str]]]:
             keys.clock(swarm),
             keys.mode(swarm),
             keys.estop(swarm),
+            keys.all_configs(swarm),
+            keys.all_time_pings(swarm),
         ],
     }
     grants["operator"] = {
-        "put": [keys.estop(swarm), keys.mode(swarm)],
+        "put": [keys.estop(swarm), keys.mode(swarm), keys.time_ping(swarm, "operator")],
         "token": [keys.alive(swarm, "operator", "operator")],
-        "read": [keys.all_statuses(swarm), keys.metrics(swarm), keys.control(swarm)],
+        "read": [
+            keys.all_statuses(swarm),
+            keys.metrics(swarm),
+            keys.control(swarm),
+            keys.all_configs(swarm),
+            keys.time_pong(swarm, "operator"),
+        ],
     }
     return grants
+
+
+def _config_token(swarm: str, name: str) -> str:
+    """``alive/config/<name>.$*``: ``name``'s config token, whatever its fingerprint (:mod:`swarmrt.configgate`
+    refuses a drifted one with the keys named; an ACL pinned to one fingerprint would only hide it)."""
+    return _p(swarm, "alive", "config", f"{name}.$*")
 
 
 def _rule(rid: str, messages: list[str], flow: str, key_exprs: list[str]) -> dict[str, Any]:

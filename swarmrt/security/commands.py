@@ -18,7 +18,7 @@ from swarmrt.config import ConfigError, load_config
 from swarmrt.fileio import atomic_write_text
 from swarmrt.security import pki
 from swarmrt.security.acl import access_control
-from swarmrt.security.tls import router_config
+from swarmrt.security.tls import client_config_files, router_config
 
 
 def _pki_init(args: argparse.Namespace) -> int:
@@ -61,6 +61,26 @@ def _deploy_acl(args: argparse.Namespace) -> int:
     return 0
 
 
+def _deploy_client(args: argparse.Namespace) -> int:
+    """A zenoh client config for identity NAME over mTLS (the ground station's sim, supervisor, operator)."""
+    d = Path(args.pki_dir)
+    for f in ("ca.pem", f"{args.name}.pem", f"{args.name}.key"):
+        if not (d / f).is_file():
+            print(
+                f"swarmrt: {d / f}: no such file (swarmrt pki issue {d} {args.name} --role ...)",
+                file=sys.stderr,
+            )
+            return 2
+    if not args.connect.startswith("tls/"):
+        print(f"swarmrt: --connect {args.connect!r}: a tls/HOST:PORT endpoint", file=sys.stderr)
+        return 2
+    tree = client_config_files(str(d / "ca.pem"), str(d / f"{args.name}.pem"), str(d / f"{args.name}.key"),
+                               args.connect)  # fmt: skip
+    atomic_write_text(args.out, json.dumps(tree, indent=2) + "\n")
+    print(f"swarmrt: wrote {args.out} ({args.name}, client of {args.connect})", file=sys.stderr)
+    return 0
+
+
 def add_pki_parser(sub) -> None:
     p = sub.add_parser("pki", help="a private CA and per-identity certificates for mTLS on the bus")
     psub = p.add_subparsers(dest="pki", required=True)
@@ -90,3 +110,14 @@ def add_deploy_parser(sub) -> None:
     a.add_argument("--pki-dir", default=None, help="with --router: the PKI folder (default security.pki_dir)")
     a.add_argument("--listen", default=None, help="with --router: endpoint (default security.router_listen)")
     a.set_defaults(func=_deploy_acl)
+    c = dsub.add_parser(
+        "client",
+        help="a zenoh client config over mTLS for one identity (sim, supervisor, operator on the ground station)",
+    )
+    c.add_argument(
+        "name", help="the identity, e.g. sim, supervisor, operator (its NAME.pem/.key in --pki-dir)"
+    )
+    c.add_argument("--pki-dir", required=True, help="the PKI folder (ca.pem, NAME.pem, NAME.key)")
+    c.add_argument("--connect", required=True, help="the router's endpoint, e.g. tls/127.0.0.1:7448")
+    c.add_argument("--out", type=Path, required=True, help="the JSON5 file to write")
+    c.set_defaults(func=_deploy_client)

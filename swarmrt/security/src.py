@@ -16,6 +16,8 @@ key                                      accepted ``header.src`` (and ``uav``)
 ``uav/<i>/state``                        ``sim``, and ``msg.uav == i``
 ``clock``, ``control``, ``sim/report``   ``sim`` (``control`` also ``supervisor``, ``launcher``)
 ``metrics``                              ``supervisor``
+``config/<name>``                        ``<name>``, and ``msg.name == <name>``
+``time/ping|pong/<name>``                ``<name>`` (a ping); ``supervisor`` (a pong)
 anything else (``mode``, ``estop``...)   not checked here (the ACL says who may put)
 =======================================  ==========================================
 """
@@ -49,6 +51,10 @@ def expected_src(key: str) -> tuple[tuple[str, ...], int | None] | None:
             return ("sim",), uav
         return None
     parts = key.split("/")
+    if len(parts) == 5 and parts[3] == "config":
+        return (parts[4],), None
+    if len(parts) == 6 and parts[3] == "time":
+        return ((parts[5],) if parts[4] == "ping" else ("supervisor",)), None
     for topic, srcs in _BY_TOPIC.items():
         if "/".join(parts[3:]) == topic:
             return srcs, None
@@ -62,5 +68,7 @@ def src_matches(key: str, msg: Any) -> bool:
         return True
     srcs, uav = want
     if msg.header.src not in srcs:
+        return False
+    if getattr(msg, "name", None) is not None and "/config/" in key and msg.name not in srcs:
         return False
     return uav is None or getattr(msg, "uav", uav) == uav

@@ -82,6 +82,22 @@ def client_config(pki_dir: Path, name: str, connect: str) -> dict[str, Any]:
     return cfg
 
 
+def client_config_files(ca: str, cert: str, key: str, connect: str) -> dict[str, Any]:
+    """Zenoh config of a client of the router at ``connect`` with explicit certificate paths (a drone's
+    entry in the per-drone file, :mod:`swarmrt.config.drones`)."""
+    cfg = _common("client")
+    cfg["listen"] = {"endpoints": []}
+    cfg["connect"] = {"endpoints": [connect]}
+    tls = {
+        "root_ca_certificate": str(Path(ca).resolve()),
+        "enable_mtls": True,
+        "connect_certificate": str(Path(cert).resolve()),
+        "connect_private_key": str(Path(key).resolve()),
+    }
+    cfg["transport"] = {"link": {"tls": tls, "tx": {"lease": LEASE_MS}}}
+    return cfg
+
+
 def write_config(path: Path, cfg: dict[str, Any]) -> Path:
     """Write a zenoh config as JSON (valid JSON5) atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)

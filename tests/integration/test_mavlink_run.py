@@ -6,43 +6,19 @@ from __future__ import annotations
 
 import json
 import re
-import socket
 import time
 
 import pytest
 
 from swarmrt.config import load_config
-from swarmrt.run.launch import Launcher
+from swarmrt.run.launch import Launcher, free_udp_range
 
 pytestmark = pytest.mark.integration
 
 
-def _free_udp_base(n: int) -> int:
-    """A port p with p .. p+n-1 free for UDP on 127.0.0.1."""
-    for _ in range(50):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            base = s.getsockname()[1]
-        if base + n > 65000:
-            continue
-        socks = []
-        try:
-            for i in range(n):
-                t = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(t)
-                t.bind(("127.0.0.1", base + i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for t in socks:
-                t.close()
-    raise RuntimeError("no free UDP port range")
-
-
 @pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
 def test_run_over_mavlink(tmp_path, flavour):
-    base = _free_udp_base(3)
+    base = free_udp_range(3)
     cfg = load_config(
         f"deploy/configs/mavlink-{flavour}.yaml",
         ["duration_s=6.0", f"vehicle.remote_base={base}", "vehicle.bind_base=0"],
@@ -65,7 +41,7 @@ def test_agent_killed_over_mavlink_px4_holds(tmp_path):
     """An agent SIGKILLed mid-run: its PX4 autopilot gets no setpoint for COM_OF_LOSS_T (1 s), enters the
     offboard-loss failsafe (COM_OBL_RC_ACT 0: Hold) and holds within 0.5 m of where that happened (measured
     0.37 m from 2 m/s on the circle); the others fly on."""
-    base = _free_udp_base(3)
+    base = free_udp_range(3)
     cfg = load_config(
         "deploy/configs/mavlink-px4.yaml",
         ["duration_s=10.0", f"vehicle.remote_base={base}", "vehicle.bind_base=0"],

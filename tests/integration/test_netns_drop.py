@@ -107,9 +107,9 @@ def test_one_lossy_link_leaves_the_other_drones_on_time_and_apart(tmp_path: Path
     m = row.measured
     assert m["others_deadline_miss_rate"] is not None and m["others_deadline_miss_rate"] < 0.01, m
     assert m["others_min_separation_m"] is not None and m["others_min_separation_m"] >= 0.5, m
-    # The formation half of the target (the others' RMSE <= 0.05 m) is not met reliably yet (about half the
-    # runs: the others regroup toward the straggler whenever one of its plans gets through): the fault table's
-    # row reports it as measured, pass or fail, rather than this test hiding it.
+    # The formation half of the target (the others' RMSE <= 0.05 m) is the fault table's row, reported there as
+    # measured: it passed in 14 of 14 quick runs at 2204f98 and failed at 0.054 m in one later run under load
+    # (docs/FAULTS.md); a test that failed on that margin would fail CI on the load of the machine.
 
 
 def _cmdline_has(proc: Path, needle: str) -> bool:

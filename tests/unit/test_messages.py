@@ -16,6 +16,7 @@ from bus_schemas import (
     AgentReport,
     AgentStatus,
     Command,
+    ConfigDigest,
     DecodeError,
     DroneState,
     EStop,
@@ -30,6 +31,7 @@ from bus_schemas import (
     SimClock,
     SimReport,
     SimUavReport,
+    TimePing,
     pack,
     unpack,
 )
@@ -65,6 +67,8 @@ SAMPLES: list[Message] = [
     EStop(header=H, reason="operator"),
     SimClock(header=H, k=10, t=0.2),
     RunControl(header=H, event="done", k=500, t=10.0, pid=1234),
+    ConfigDigest(header=H, name="uav1", fingerprint="0123456789abcdef", flat='{"nmpc.d_min":"0.25"}'),
+    TimePing(header=H, to="uav1", t0=1765000000.25, t1=1765000000.26, t2=1765000000.27),
     SimReport(
         header=H,
         pid=77,

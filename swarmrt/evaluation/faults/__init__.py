@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import logging
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -59,6 +60,7 @@ GROUPS: dict[str, Group] = {
     "absurd-command": _one("fuzz", "absurd_row"),
     "router-outage": _one("outage", "router_outage_row"),
     "netdrop-40": _one("netdrop", "netdrop_row"),
+    "mavlink": _one("mavlink", "mavlink_rows"),  # agent killed, sim killed, sim frozen over MAVLink (PX4)
 }
 
 
@@ -80,9 +82,13 @@ def _fmt(v) -> str:
 
 def evaluate(names: list[str], quick: bool, work: Path) -> dict:
     """Run the groups ``names``; returns the JSON document (rows, all_pass, skipped, wall times)."""
+    from tqdm import tqdm
+
     rows: list[FaultRow] = []
     walls: dict[str, float] = {}
+    bar = tqdm(total=len(names), desc="eval faults", unit="group", file=sys.stderr, disable=None)
     for i, name in enumerate(names, 1):
+        bar.set_postfix_str(name)
         print(f"[{i}/{len(names)}] {name} ...", flush=True)
         t0 = time.monotonic()
         try:
@@ -95,6 +101,8 @@ def evaluate(names: list[str], quick: bool, work: Path) -> dict:
         rows += got
         for r in got:
             print(f"    {'SKIP' if r.skipped else 'pass' if r.passed else 'FAIL'}: {r.fault}", flush=True)
+        bar.update(1)
+    bar.close()
     ran = [r for r in rows if not r.skipped]
     return {
         "rows": [r.to_json() for r in rows],
@@ -104,7 +112,7 @@ def evaluate(names: list[str], quick: bool, work: Path) -> dict:
         "wall_s": walls,
         "protocol": {
             m: importlib.import_module(f"swarmrt.evaluation.faults.{m}").__doc__.strip()
-            for m in ("grid", "kills")
+            for m in ("grid", "kills", "fuzz", "outage", "netdrop", "mavlink")
         },  # fmt: skip
     }
 
@@ -114,6 +122,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--only", nargs="+", choices=sorted(GROUPS), default=None, metavar="NAME",
                    help=f"run only these groups ({', '.join(GROUPS)})")  # fmt: skip
     p.add_argument("--json", type=Path, default=None, help="write the table as JSON here")
+    p.add_argument("--html", type=Path, default=None, metavar="F",
+                   help="write the table as one self-contained HTML page here (coloured pass/fail rows)")  # fmt: skip
     p.add_argument("--work", type=Path, default=None, help="keep the run folders here (default: a temp dir)")
 
 
@@ -129,6 +139,10 @@ def run(args: argparse.Namespace) -> int:
     if args.json is not None:
         atomic_write_json(args.json, doc)
         print(f"wrote {args.json}")
+    if getattr(args, "html", None) is not None:
+        from swarmrt.run.html_eval import write_faults_html
+
+        print(f"wrote {write_faults_html(args.html, doc)}")
     return 0 if doc["all_pass"] else 1
 
 

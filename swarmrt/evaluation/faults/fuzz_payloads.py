@@ -151,6 +151,8 @@ def _value(rng, name: str, ann: Any) -> Any:
     origin = get_origin(ann)
     if origin is tuple:  # Vec3 [m], [m/s], [m/s^2] or [N]
         return tuple(rng.normal(0.0, 5.0, 3).tolist())
+    if origin is dict:  # counters by name (e.g. a vehicle's setpoints, ACKs)
+        return {f"count{i}": float(rng.integers(0, 1000)) for i in range(int(rng.integers(0, 4)))}
     if origin is list:
         (item,) = get_args(ann)
         if item in (LinkReport, SimUavReport):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
 import threading
 import time
 from collections.abc import Callable
@@ -63,6 +64,21 @@ def kill_all(marker: str) -> None:
             os.kill(pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+
+
+def reap(procs, grace_s: float = 10.0) -> None:
+    """Stop every ``subprocess.Popen`` in ``procs`` (an iterable): SIGTERM to those still running, then wait
+    up to ``grace_s`` each and SIGKILL what is left (tests and fault rows: no orphans, even on failure)."""
+    procs = list(procs)
+    for p in procs:
+        if p.poll() is None:
+            p.terminate()
+    for p in procs:
+        try:
+            p.wait(timeout=grace_s)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
 
 
 def listen_ports(marker: str) -> list[int]:

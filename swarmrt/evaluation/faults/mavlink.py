@@ -1,0 +1,230 @@
+"""MAVLink rows of ``swarmrt eval faults`` (group ``mavlink``): the field-safety rows with the agents flying
+simulated PX4 autopilots over MAVLink (``vehicle.backend: mavlink``, ``deploy/configs/mavlink-px4.yaml``: 3 UAVs,
+triangle on a circle at 2 m/s, 10 % loss and 50 ms delay on the plan links; realtime; all kills SIGKILL).
+
+* agent killed (PX4): UAV 2's agent at sim time 3 s. Its autopilot gets no setpoint for ``COM_OF_LOSS_T``
+  (1 s), leaves OFFBOARD for its offboard-loss failsafe (``COM_OBL_RC_ACT`` 0: Hold) and must hold within
+  0.5 m of where the failsafe engaged: ``worst_drift_m`` from the sim's report (the autopilot's own 100 Hz
+  truth) and ``drift_ticks_m`` from ticks.csv (max distance from UAV 2's position one tick after kill +
+  ``COM_OF_LOSS_T``); exactly one failsafe, on UAV 2 only; the neighbours keep >= d_min.
+* sim killed (PX4): the sim process (the autopilots and the swarm clock) SIGKILLed at sim time 3 s; every
+  agent must publish ``AgentStatus.vehicle_lost`` within 1 s (wall time at a bus tap) and send no setpoint
+  after it. The setpoints are counted where they go: right after the kill this row binds the dead
+  autopilots' UDP ports (``vehicle.bind_base + i``) and parses every datagram the agents send there until 3 s
+  after the kill; every agent's 1 Hz HEARTBEAT must arrive there too (the count is live, not an empty socket).
+* sim frozen (PX4): the sim process SIGSTOPped for 2 s at sim time 3 s (silent, but its sockets and zenoh
+  session stay open), then SIGCONTed: every agent must publish ``vehicle_lost`` within 1 s, send no setpoint
+  while lost (the agent's own count, and every setpoint it sent reached its autopilot), and command again
+  after; neighbours >= d_min. The autopilots, frozen past ``COM_OF_LOSS_T``, fail safe to Hold when they
+  resume and stay there (counted, not a criterion: that is PX4's rule).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mav
+
+from swarmrt.config import RunConfig, load_config
+from swarmrt.evaluation.faults.procs import BASE, LiveRun, Tap
+from swarmrt.evaluation.faults.rows import FaultRow
+from swarmrt.run.runlog import read_ticks_csv
+
+PX4 = "deploy/configs/mavlink-px4.yaml"
+_ROOT = Path(__file__).resolve().parents[3]
+KILL_AT_S, HOLD_M, COM_OF_LOSS_T, REPORT_S, FREEZE_S = 3.0, 0.5, 1.0, 1.0, 2.0
+
+
+def free_udp_base(n: int) -> int:
+    """A port p with p .. p+n-1 free for UDP on 127.0.0.1 (UAV i's autopilot uses base + i)."""
+    for _ in range(100):
+        socks: list[socket.socket] = []
+        try:
+            for i in range(n):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", socks[0].getsockname()[1] + i if i else 0))
+            base = socks[0].getsockname()[1]
+            if base + n <= 65000:
+                return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError("no free UDP port range")
+
+
+def mavlink_config(*overrides: str, n: int = 3) -> RunConfig:
+    """The PX4 deploy config with free autopilot ports (remote and bind bases) and the fault rows' limits."""
+    base = free_udp_base(2 * n)  # one range: the remote and the bind ports never overlap
+    ports = [f"vehicle.remote_base={base}", f"vehicle.bind_base={base + n}"]
+    return load_config(_ROOT / PX4, [*BASE, *ports, *overrides])
+
+
+def _cmd(only: str, quick: bool) -> str:
+    return f"swarmrt eval faults --only {only}{' --quick' if quick else ''}"
+
+
+def agent_killed_row(quick: bool, work: Path) -> FaultRow:
+    """UAV 2's agent SIGKILLed at sim time 3 s: its PX4 autopilot holds (offboard-loss failsafe) within 0.5 m."""
+    cfg, out = mavlink_config(f"duration_s={8.0 if quick else 12.0:g}"), work / "mavlink-agent-killed"
+    with LiveRun(cfg, out) as run:
+        tap = Tap(run.launcher, cfg)
+        try:
+            tap.wait_sim_time(KILL_AT_S, 120)
+            t_kill = tap.poll()
+            run.child("agent2").proc.kill()
+        finally:
+            tap.close()
+        for c in run.launcher.children:
+            if c.name in ("sim", "agent0", "agent1"):
+                c.proc.wait(timeout=120)
+        run.child("supervisor").proc.wait(timeout=60)
+    m = json.loads((out / "metrics.json").read_text())
+    fs = {int(u): v["failsafe"] for u, v in m["sim"]["per_uav"].items()}
+    ticks = read_ticks_csv(out / "ticks.csv")
+    k = np.rint(ticks.t / cfg.nmpc.dt).astype(int)
+    p = ticks.pos[k > round((t_kill + COM_OF_LOSS_T) / cfg.nmpc.dt), 2]
+    drift_ticks = float(np.linalg.norm(p - p[0], axis=1).max()) if len(p) else None
+    measured = {"t_kill_s": t_kill, "failsafes_uav2": fs[2]["entries"],
+                "failsafes_others": fs[0]["entries"] + fs[1]["entries"], "failsafe_time_s": fs[2]["time_s"],
+                "worst_drift_m": fs[2]["worst_drift_m"], "drift_ticks_m": drift_ticks,
+                "min_separation_m": m["min_separation_m"], "d_min_m": cfg.nmpc.d_min}  # fmt: skip
+    ok = (
+        fs[2]["entries"] == 1
+        and measured["failsafes_others"] == 0
+        and fs[2]["worst_drift_m"] <= HOLD_M
+        and drift_ticks is not None
+        and drift_ticks <= HOLD_M
+        and m["min_separation_m"] >= cfg.nmpc.d_min
+    )
+    return FaultRow(
+        fault="agent killed over MAVLink (PX4)", command=_cmd("mavlink", quick),
+        criterion=f"UAV 2's autopilot enters its offboard-loss failsafe once and holds within {HOLD_M} m; no "
+                  "other failsafe; min separation >= d_min",
+        measured=measured, passed=bool(ok))  # fmt: skip
+
+
+def _listen(ports: list[int]) -> list[socket.socket]:
+    socks = []
+    for p in ports:
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.bind(("127.0.0.1", p))
+        s.setblocking(False)
+        socks.append(s)
+    return socks
+
+
+def _setpoints(socks: list[socket.socket], parsers, got: list[tuple[int, float]], hbs: set[int]) -> None:
+    """Every SET_POSITION_TARGET_LOCAL_NED waiting on UAV i's socket, as (i, wall time) into ``got``; the UAVs
+    whose agent's HEARTBEAT arrived into ``hbs`` (the proof that the agents' traffic reaches these sockets)."""
+    for i, s in enumerate(socks):
+        while True:
+            try:
+                data = s.recv(4096)
+            except BlockingIOError:
+                break
+            for msg in parsers[i].parse_buffer(data) or []:
+                if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                    got.append((i, time.monotonic()))
+                elif msg.get_type() == "HEARTBEAT" and msg.type == mav.MAV_TYPE_ONBOARD_CONTROLLER:
+                    hbs.add(i)
+
+
+def sim_killed_row(quick: bool, work: Path) -> FaultRow:
+    """The sim (the autopilots) SIGKILLed at sim time 3 s: vehicle_lost within 1 s, no setpoint after it."""
+    cfg, out = mavlink_config("duration_s=30"), work / "mavlink-sim-killed"
+    n, got, hbs = cfg.n_uav, [], set()
+    with LiveRun(cfg, out) as run:
+        tap = Tap(run.launcher, cfg)
+        socks = []
+        try:
+            tap.wait_sim_time(KILL_AT_S, 120)
+            t_kill = time.monotonic()
+            sim = run.child("sim").proc
+            sim.kill()
+            sim.wait(5)
+            socks = _listen([cfg.vehicle.bind_base + i for i in range(n)])  # the dead autopilots' addresses
+            parsers = [mav.MAVLink(None) for _ in range(n)]
+            for p in parsers:
+                p.robust_parsing = True
+            while time.monotonic() < t_kill + 3.0:
+                tap.poll()
+                _setpoints(socks, parsers, got, hbs)
+                time.sleep(0.01)
+        finally:
+            for s in socks:
+                s.close()
+            tap.close()
+    lat = [tap.lost_at[u] - t_kill if u in tap.lost_at else None for u in range(n)]
+    after = sum(1 for u, t in got if u in tap.lost_at and t > tap.lost_at[u])
+    worst = None if None in lat else max(lat)
+    return FaultRow(
+        fault="sim (autopilots) killed over MAVLink (PX4)", command=_cmd("mavlink", quick),
+        criterion=f"every agent publishes vehicle_lost within {REPORT_S:g} s of the kill and sends no setpoint "
+                  "after it (counted at the dead autopilots' UDP ports)",
+        measured={"worst_report_latency_s": worst, "agents_reporting": sum(x is not None for x in lat),
+                  "setpoints_after_report": after, "setpoints_before_report": len(got) - after,
+                  "agents_heard_at_ports": len(hbs)},
+        passed=worst is not None and worst <= REPORT_S and after == 0 and len(hbs) == n)  # fmt: skip
+
+
+def sim_frozen_row(quick: bool, work: Path) -> FaultRow:
+    """The sim process (autopilots and swarm clock) SIGSTOPped for 2 s at sim time 3 s, then SIGCONTed: every
+    agent reports vehicle_lost within 1 s, sends no setpoint while lost, commands again after; neighbours safe."""
+    cfg, out = mavlink_config(f"duration_s={8.0 if quick else 12.0:g}"), work / "mavlink-sim-frozen"
+    with LiveRun(cfg, out) as run:
+        tap = Tap(run.launcher, cfg)
+        try:
+            tap.wait_sim_time(KILL_AT_S, 120)
+            sim = run.child("sim").proc
+            t_stop = time.monotonic()
+            os.kill(sim.pid, signal.SIGSTOP)
+            try:
+                while time.monotonic() < t_stop + FREEZE_S:
+                    tap.poll()
+                    time.sleep(0.01)
+            finally:
+                os.kill(sim.pid, signal.SIGCONT)
+        finally:
+            tap.close()
+        for c in run.launcher.children:
+            c.proc.wait(timeout=120)
+    m = json.loads((out / "metrics.json").read_text())
+    n = cfg.n_uav
+    lat = [tap.lost_at[u] - t_stop if u in tap.lost_at else None for u in range(n)]
+    lost = [m["per_uav"][str(u)]["vehicle_lost"] for u in range(n)]
+    veh = [m["vehicle"]["per_uav"][f"uav{u}"] for u in range(n)]
+    worst = None if None in lat else max(lat)
+    measured = {"worst_report_latency_s": worst, "agents_reporting": sum(x is not None for x in lat),
+                "setpoints_while_lost": sum(x["setpoints_sent"] for x in lost),
+                "agents_back": sum(1 for x in lost if x["events"] == 1 and x["time_s"] < FREEZE_S + 0.5),
+                "undelivered_setpoints": sum(v["agent"]["setpoints_total"] - v["autopilot"]["setpoints"] for v in veh),
+                "autopilot_failsafes": sum(v["autopilot"]["failsafes"] for v in veh),
+                "min_separation_m": m["min_separation_m"], "d_min_m": cfg.nmpc.d_min}  # fmt: skip
+    ok = (
+        worst is not None
+        and worst <= REPORT_S
+        and measured["setpoints_while_lost"] == 0
+        and measured["undelivered_setpoints"] == 0
+        and measured["agents_back"] == n
+        and m["min_separation_m"] >= cfg.nmpc.d_min
+    )
+    return FaultRow(
+        fault=f"sim (autopilots) frozen {FREEZE_S:g} s over MAVLink (PX4)", command=_cmd("mavlink", quick),
+        criterion=f"every agent publishes vehicle_lost within {REPORT_S:g} s, sends no setpoint while lost (its "
+                  "count; every setpoint it sent reached its autopilot), commands again after; min separation "
+                  ">= d_min", measured=measured, passed=bool(ok),
+        note="a freeze longer than COM_OF_LOSS_T: each autopilot fails safe to Hold at once when it resumes and "
+             "stays there (PX4 leaves Hold only on a mode request; the agents do not re-request OFFBOARD)")  # fmt: skip
+
+
+def mavlink_rows(quick: bool, work: Path) -> list[FaultRow]:
+    return [agent_killed_row(quick, work), sim_killed_row(quick, work), sim_frozen_row(quick, work)]

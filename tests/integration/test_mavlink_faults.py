@@ -1,0 +1,121 @@
+"""The field-safety rows over MAVLink (``swarmrt eval faults --only mavlink``), on the real processes, and the
+agent's side of a silent autopilot while the swarm clock still ticks (``TickedVehicle`` gives no stale state)."""
+
+from __future__ import annotations
+
+import queue
+import threading
+import time
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from agents.mavlink_run import STALE_S, TickedVehicle
+from agents.mavlink_vehicle import MavlinkVehicle
+from bus_schemas import Header, SimClock
+from sim.mavlink.fleet import Fleet
+from swarmrt.evaluation.faults import GROUPS
+from swarmrt.evaluation.faults.mavlink import agent_killed_row, sim_frozen_row, sim_killed_row
+from swarmrt.run.launch import free_ports
+
+pytestmark = pytest.mark.integration
+
+
+def test_mavlink_group_is_registered():
+    assert "mavlink" in GROUPS
+
+
+def test_agent_killed_over_mavlink_autopilot_holds(tmp_path):
+    row = agent_killed_row(True, tmp_path)
+    m = row.measured
+    assert row.passed, row.to_json()
+    assert m["failsafes_uav2"] == 1 and m["failsafes_others"] == 0
+    assert m["worst_drift_m"] <= 0.5 and m["drift_ticks_m"] <= 0.5 and m["failsafe_time_s"] > 2.0
+    assert m["min_separation_m"] >= m["d_min_m"]
+
+
+def test_sim_killed_over_mavlink_agents_report_and_stop(tmp_path):
+    row = sim_killed_row(True, tmp_path)
+    m = row.measured
+    assert row.passed, row.to_json()
+    assert m["agents_reporting"] == 3 and m["worst_report_latency_s"] <= 1.0
+    assert m["setpoints_after_report"] == 0 and m["agents_heard_at_ports"] == 3
+
+
+def test_sim_frozen_over_mavlink_agents_report_stop_and_come_back(tmp_path):
+    row = sim_frozen_row(True, tmp_path)
+    m = row.measured
+    assert row.passed, row.to_json()
+    assert m["agents_reporting"] == 3 and m["worst_report_latency_s"] <= 1.0
+    assert m["setpoints_while_lost"] == 0 and m["agents_back"] == 3
+    assert m["autopilot_failsafes"] == 3  # frozen 2 s > COM_OF_LOSS_T: each autopilot holds when it resumes
+
+
+class _ClockSub:
+    """A stand-in for the bus's SimClock subscription, fed at 20 Hz by a thread."""
+
+    def __init__(self) -> None:
+        self.q: queue.Queue = queue.Queue()
+
+    def drain(self):
+        out = []
+        while True:
+            try:
+                out.append(self.q.get_nowait())
+            except queue.Empty:
+                return out
+
+    def recv(self, timeout: float):
+        try:
+            return self.q.get(timeout=timeout)
+        except queue.Empty:
+            return None
+
+    def close(self) -> None:
+        pass
+
+
+def test_ticked_vehicle_gives_no_state_once_the_autopilot_is_silent():
+    port = free_ports(1, udp=True)[0]
+    fleet = Fleet(np.zeros((1, 3)), "px4", remotes=[("127.0.0.1", port)], sysids=[1])
+    flag, ticking = SimpleNamespace(requested=False), threading.Event()
+    th = threading.Thread(target=fleet.run, args=(flag,), daemon=True)
+    th.start()
+    sub = _ClockSub()
+
+    def clock() -> None:
+        k = 0
+        while not ticking.wait(0.05):
+            sub.q.put(
+                ("clock", SimClock(header=Header(src="sim", seq=k, stamp=k * 0.05), k=k, t=k * 0.05), 0.0)
+            )
+            k += 1
+
+    ct = threading.Thread(target=clock, daemon=True)
+    ct.start()
+    mv = MavlinkVehicle(f"udpin:127.0.0.1:{port}", 1)
+    tv = TickedVehicle(mv, SimpleNamespace(subscribe=lambda *a, **k: sub), "s")
+    try:
+        end = time.monotonic() + 5.0
+        while not mv.has_position:
+            assert time.monotonic() < end, "no LOCAL_POSITION_NED"
+            time.sleep(0.05)
+        got = [tv.state(timeout_s=0.1) for _ in range(10)]
+        assert sum(s is not None for s in got) >= 8  # a state per clock tick while the autopilot talks
+        flag.requested = True  # the autopilot goes silent; the swarm clock ticks on
+        th.join(5.0)
+        t_silent = time.monotonic()
+        last_state = t_silent
+        while time.monotonic() < t_silent + 1.5:
+            if tv.state(timeout_s=0.1) is not None:
+                last_state = time.monotonic()
+        assert last_state - t_silent <= STALE_S + 0.1  # no stale state paired with a tick after that
+        assert mv.position_age() > 1.0
+    finally:
+        ticking.set()
+        ct.join(2.0)
+        tv.close()
+        flag.requested = True
+        th.join(5.0)
+        fleet.close()
