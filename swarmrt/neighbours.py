@@ -6,7 +6,8 @@ arrives late is shifted by exactly its age; past the plan's end it is extrapolat
 
 Staleness rule (documented fallback), with the plan's age ``a = t - plan.t[0]`` and its end ``plan.t[-1]``:
 
-1. **fresh** (``a <= stale_after``): the plan, separation ``d_min + sep_margin``, formation term on.
+1. **fresh** (``a <= stale_after``): the plan, separation ``d_min + sep_margin``, formation term on (off for a
+   straggler, ``NeighbourInput.in_formation`` False).
 2. **late** (``a > stale_after`` but the plan still covers the start of the horizon, ``t <= plan.t[-1]``): the
    plan for the part of the horizon it covers and constant-velocity extrapolation from its end beyond (the
    same sampling as a fresh plan), separation widened to ``d_min + sep_margin + stale_margin``, formation
@@ -17,12 +18,14 @@ Staleness rule (documented fallback), with the plan's age ``a = t - plan.t[0]`` 
    stale source (``docs/BENCHMARKS.md``, "Delay cliff").
 3. Otherwise the neighbour is **stale** (silent: its newest plan ended before ``t``); in this order: the
    neighbour predictor's **forecast** (``forecast``, a trajectory from the neighbour's observed history,
-   sampled on the horizon grid and held still after ``forecast_until``), else the neighbour's **last known
+   sampled on the horizon grid and held still after ``forecast_until``), else its formation **slot**
+   (``slot``: the inbox gives it for a silent neighbour that was in formation, offset by its last deviation,
+   for ``agents.inbox.SILENT_STOP_S``), else the neighbour's **last known
    position held constant** over the horizon (``last_pos`` if given, else the plan's first sample, where the
    neighbour was when it made it: a vehicle that stops commanding is held by its flight controller; the agent's
    inbox gives that after ``agents.inbox.SILENT_STOP_S`` of silence), else, for a neighbour never heard
    from, its **assumed** trajectory (``assumed``: the agent gives its formation slot from the scenario
-   reference; assuming nothing let two UAVs pass 0.011 m apart under 100 % plan loss). All three switch the
+   reference; assuming nothing let two UAVs pass 0.011 m apart under 100 % plan loss). All four switch the
    formation term for that neighbour off (never chase a ghost) and widen the separation distance to
    ``d_min + sep_margin + stale_margin``.
 

@@ -23,7 +23,7 @@ from collections.abc import Callable
 import numpy as np
 
 from swarmrt.config import load_config
-from swarmrt.evaluation.faults.rows import CIRCLE, FaultRow
+from swarmrt.evaluation.faults.rows import CIRCLE, FaultRow, redo_command
 from swarmrt.metrics import formation_rmse, min_separation
 from swarmrt.run.inprocess import run_inprocess
 
@@ -63,7 +63,7 @@ def circle_rows(quick: bool, progress: Callable[[str], None] = print) -> list[Fa
         ok = m["formation_rmse_m"] <= bound and m["min_separation_m"] >= m["d_min_m"] and not m["nan_states"]
         rows.append(FaultRow(
             fault=f"circle: plan loss {loss:.0%}, delay {delay:g} ms",
-            command=f"swarmrt eval faults --only circle{' --quick' if quick else ''}",
+            command=redo_command("circle", quick),
             criterion=f"formation RMSE <= {bound} m (after {SKIP_S:g} s) and min separation >= d_min "
                       f"({duration:g} s in-process lockstep, seed 0)",
             measured=m, passed=ok))  # fmt: skip
@@ -83,7 +83,7 @@ def swap_rows(quick: bool, progress: Callable[[str], None] = print) -> list[Faul
         m = _cell(SWAP, 10.0, link)
         ok = m["min_separation_m"] >= m["d_min_m"] and not m["nan_states"]
         rows.append(FaultRow(
-            fault=f"slot swap: {name}", command=f"swarmrt eval faults --only swap{' --quick' if quick else ''}",
+            fault=f"slot swap: {name}", command=redo_command("swap", quick),
             criterion="min separation >= d_min (10 s in-process lockstep, seed 0)", measured=m, passed=ok))  # fmt: skip
         progress(f"  {rows[-1].fault}: min sep {m['min_separation_m']:.3f} m")
     return rows
@@ -96,7 +96,7 @@ def bursts_row(quick: bool, progress: Callable[[str], None] = print) -> list[Fau
     progress(f"  circle, bursts: RMSE {m['formation_rmse_m']:.4f} m, min sep {m['min_separation_m']:.3f} m")
     return [FaultRow(
         fault="circle: Gilbert-Elliott bursts (p_gb = p_bg = 0.02, 50 % mean loss)",
-        command=f"swarmrt eval faults --only bursts{' --quick' if quick else ''}",
+        command=redo_command("bursts", quick),
         criterion="formation RMSE <= 0.10 m (the 80 %-loss bound) and min separation >= d_min",
         measured=m, passed=ok)]  # fmt: skip
 

@@ -37,7 +37,7 @@ from swarmrt.evaluation.faults.procs import (
     ticks_rows,
     wait_for,
 )
-from swarmrt.evaluation.faults.rows import FaultRow
+from swarmrt.evaluation.faults.rows import FaultRow, redo_command
 from swarmrt.metrics import formation_errors
 from swarmrt.run.runlog import read_ticks_csv
 
@@ -45,10 +45,6 @@ KILL_AT_S = 3.0
 LOCAL_SIM = "deploy/configs/local_sim.yaml"
 _ROOT = Path(__file__).resolve().parents[3]
 REJOIN_M, REJOIN_S, DRIFT_M = 0.10, 5.0, 0.5
-
-
-def _cmd(only: str, quick: bool) -> str:
-    return f"swarmrt eval faults --only {only}{' --quick' if quick else ''}"
 
 
 def _sim_log_ticks(out: Path, uav: int) -> tuple[int | None, int | None]:
@@ -116,7 +112,9 @@ def agent_killed_row(clock: str, restart: bool, quick: bool, work: Path) -> Faul
         crit += f"; restarted, formation error <= {REJOIN_M} m from <= {REJOIN_S:g} s after the restart on"
     name = f"agent killed ({clock}{', restarted' if restart else ''})"
     only = f"agent-killed-{clock}{'-restart' if restart else ''}"
-    return FaultRow(fault=name, command=_cmd(only, quick), criterion=crit, measured=measured, passed=ok)
+    return FaultRow(
+        fault=name, command=redo_command(only, quick), criterion=crit, measured=measured, passed=ok
+    )
 
 
 def sim_killed_row(quick: bool, work: Path) -> FaultRow:
@@ -139,7 +137,7 @@ def sim_killed_row(quick: bool, work: Path) -> FaultRow:
              for u in range(cfg.n_uav)]  # fmt: skip
     worst = None if None in lat else max(lat)
     return FaultRow(
-        fault="sim killed (realtime)", command=_cmd("sim-killed", quick),
+        fault="sim killed (realtime)", command=redo_command("sim-killed", quick),
         criterion="every agent publishes vehicle_lost within 1 s of the kill and sends no command after it",
         measured={"worst_report_latency_s": worst, "agents_reporting": sum(x is not None for x in lat),
                   "commands_after_report": sum(after)},
@@ -181,7 +179,7 @@ def supervisor_killed_row(quick: bool, work: Path) -> FaultRow:
         and got["metrics_readable"]
         and not got["processes_left"]
     )
-    return FaultRow(fault="supervisor killed (realtime)", command=_cmd("supervisor-killed", quick),
+    return FaultRow(fault="supervisor killed (realtime)", command=redo_command("supervisor-killed", quick),
                     criterion="ticks.csv readable up to <= 2 s before the kill, metrics.json readable, no process"
                               " left", measured=got, passed=bool(ok))  # fmt: skip
 
@@ -205,7 +203,7 @@ def launcher_killed_rows(quick: bool, work: Path) -> list[FaultRow]:
         left = _kill_and_look(proc, out)
     finally:
         kill_all(str(out))
-    rows.append(FaultRow(fault="launcher killed at spawn", command=_cmd("launcher-killed", quick),
+    rows.append(FaultRow(fault="launcher killed at spawn", command=redo_command("launcher-killed", quick),
                          criterion="no process of the run left 10 s after the kill (first child + 20 ms)",
                          measured={"processes_left": len(left)}, passed=not left))  # fmt: skip
     out = work / "launcher-killed-mid-run"
@@ -224,7 +222,7 @@ def launcher_killed_rows(quick: bool, work: Path) -> list[FaultRow]:
     got = _readable(out, t_kill)
     got["processes_left"] = len(left)
     ok = got["lag_s"] is not None and got["lag_s"] <= 2.0 and got["metrics_readable"] and not left
-    rows.append(FaultRow(fault="launcher killed mid-run (realtime)", command=_cmd("launcher-killed", quick),
+    rows.append(FaultRow(fault="launcher killed mid-run (realtime)", command=redo_command("launcher-killed", quick),
                          criterion="no process left 10 s after the kill; ticks.csv readable up to <= 2 s of sim "
                                    "time before it, metrics.json readable",
                          measured=got, passed=bool(ok)))  # fmt: skip

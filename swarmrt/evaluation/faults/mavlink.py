@@ -33,7 +33,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from swarmrt.config import RunConfig, load_config
 from swarmrt.evaluation.faults.procs import BASE, LiveRun, Tap
-from swarmrt.evaluation.faults.rows import FaultRow
+from swarmrt.evaluation.faults.rows import FaultRow, redo_command
 from swarmrt.run.runlog import read_ticks_csv
 
 PX4 = "deploy/configs/mavlink-px4.yaml"
@@ -66,10 +66,6 @@ def mavlink_config(*overrides: str, n: int = 3) -> RunConfig:
     base = free_udp_base(2 * n)  # one range: the remote and the bind ports never overlap
     ports = [f"vehicle.remote_base={base}", f"vehicle.bind_base={base + n}"]
     return load_config(_ROOT / PX4, [*BASE, *ports, *overrides])
-
-
-def _cmd(only: str, quick: bool) -> str:
-    return f"swarmrt eval faults --only {only}{' --quick' if quick else ''}"
 
 
 def agent_killed_row(quick: bool, work: Path) -> FaultRow:
@@ -106,7 +102,7 @@ def agent_killed_row(quick: bool, work: Path) -> FaultRow:
         and m["min_separation_m"] >= cfg.nmpc.d_min
     )
     return FaultRow(
-        fault="agent killed over MAVLink (PX4)", command=_cmd("mavlink", quick),
+        fault="agent killed over MAVLink (PX4)", command=redo_command("mavlink", quick),
         criterion=f"UAV 2's autopilot enters its offboard-loss failsafe once and holds within {HOLD_M} m; no "
                   "other failsafe; min separation >= d_min",
         measured=measured, passed=bool(ok))  # fmt: skip
@@ -167,7 +163,7 @@ def sim_killed_row(quick: bool, work: Path) -> FaultRow:
     after = sum(1 for u, t in got if u in tap.lost_at and t > tap.lost_at[u])
     worst = None if None in lat else max(lat)
     return FaultRow(
-        fault="sim (autopilots) killed over MAVLink (PX4)", command=_cmd("mavlink", quick),
+        fault="sim (autopilots) killed over MAVLink (PX4)", command=redo_command("mavlink", quick),
         criterion=f"every agent publishes vehicle_lost within {REPORT_S:g} s of the kill and sends no setpoint "
                   "after it (counted at the dead autopilots' UDP ports)",
         measured={"worst_report_latency_s": worst, "agents_reporting": sum(x is not None for x in lat),
@@ -218,7 +214,7 @@ def sim_frozen_row(quick: bool, work: Path) -> FaultRow:
         and m["min_separation_m"] >= cfg.nmpc.d_min
     )
     return FaultRow(
-        fault=f"sim (autopilots) frozen {FREEZE_S:g} s over MAVLink (PX4)", command=_cmd("mavlink", quick),
+        fault=f"sim (autopilots) frozen {FREEZE_S:g} s over MAVLink (PX4)", command=redo_command("mavlink", quick),
         criterion=f"every agent publishes vehicle_lost within {REPORT_S:g} s, sends no setpoint while lost (its "
                   "count; every setpoint it sent reached its autopilot), commands again after; min separation "
                   ">= d_min", measured=measured, passed=bool(ok),

@@ -19,6 +19,11 @@ CIRCLE = [
 """The fault table's scenario: 3 UAVs in a triangle (d_ref 1.5 m) on a 6 m circle at 2 m/s (config overrides)."""
 
 
+def redo_command(group: str, quick: bool) -> str:
+    """The command that redoes one group of rows (a row's ``command``)."""
+    return f"swarmrt eval faults --only {group}{' --quick' if quick else ''}"
+
+
 class FaultRow(BaseModel):
     """A fault-table row (the JSON contract: ``fault``, ``command``, ``criterion``, ``measured``, ``pass``)."""
 
