@@ -18,6 +18,11 @@ state that arrives while the link signal says "gone" is not answered). The vehic
 
 Publications: plans drop under congestion (zenoh ``DROP``) at ``interactive_high`` priority and never block
 the tick; the status heartbeat drops too; only the final report blocks.
+
+Real link latency: every plan carries its sender's host wall clock at the put (``header.wall``); the receiver
+takes the wall clock when zenoh hands the sample over, and reports the difference per link
+(``LinkReport.real_latency_ms_*``, on the two hosts' clocks; the supervisor corrects it by their measured
+offsets). It is what the network and zenoh took, the emulated delay and loss not included.
 """
 
 from __future__ import annotations
@@ -27,6 +32,7 @@ import os
 import sys
 import threading
 import time
+from collections import deque
 
 import numpy as np
 
@@ -54,6 +60,7 @@ from swarmrt.timesync import TimeProbe
 
 log = logging.getLogger(__name__)
 LIVELINESS_EVERY_S = 0.01  # a lockstep wait re-reads the neighbours' liveliness this often
+REAL_LATENCY_SAMPLES = 20_000  # per link: a 16-minute run at 20 Hz, ~0.5 MB for six links
 
 
 def _q(x: list[float], q: float) -> float | None:
@@ -89,6 +96,9 @@ class AgentProcess:
         self._seen_cmd: set[int] = set()  # neighbours whose "commanding" token was seen
         self._cmd_token = None  # our "commanding" token, declared while we command the vehicle
         self._gone_logged: frozenset[int] = frozenset()
+        self._real_latency: dict[int, deque[float]] = {
+            j: deque(maxlen=REAL_LATENCY_SAMPLES) for j in self.agent.neighbours
+        }  # [s] per neighbour: arrival wall clock here - header.wall there
         a = self.agent
         log.info(
             "start-up: neighbours %s, N=%d, solver %s, predictor %s, residual %s, vehicle %s",
@@ -157,7 +167,10 @@ class AgentProcess:
                 self._wait_plans(plan_subs, state.k - 1, live)
             out = a.tick(state, self._gone(live))
             if out.plan is not None:
-                plan_pub.put(out.plan)
+                h = out.plan.header
+                plan_pub.put(
+                    out.plan.model_copy(update={"header": h.model_copy(update={"wall": time.time()})})
+                )
             veh.send(out.setpoint)
             self._commanding(True)
             self._sent_lost += self._lost_since is not None  # 0 by design: counted to show it
@@ -222,9 +235,12 @@ class AgentProcess:
         return state.t, np.asarray(state.pos)
 
     def _drain_plans(self, plan_subs) -> None:
+        real = self._real_latency
         for sub in plan_subs:
-            for _, p, _ in sub.drain():
+            for _, p, wall in sub.drain(wall=True):
                 self.agent.inbox.put(p)
+                if p.header.wall > 0.0 and p.uav in real:
+                    real[p.uav].append(wall - p.header.wall)
 
     def _up(self, live) -> set[int]:
         """Neighbours whose agent's liveliness token is declared now."""
@@ -299,6 +315,7 @@ class AgentProcess:
         for name, s in a.inbox.link_stats().items():
             src, dst = name.split("->")
             lat = [1e3 * v for v in s["latency_s"]]
+            real = [1e3 * v for v in self._real_latency.get(int(src), ())]
             links.append(
                 LinkReport(
                     src=int(src),
@@ -310,6 +327,8 @@ class AgentProcess:
                     lost_real=max(s["lost_real"], 0),
                     latency_ms_median=_q(lat, 50),
                     latency_ms_p99=_q(lat, 99),
+                    real_latency_ms_median=_q(real, 50),
+                    real_latency_ms_p99=_q(real, 99),
                 )
             )
         st = a.ctrl.stats

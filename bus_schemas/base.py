@@ -2,12 +2,16 @@
 
 Wire format (schema version :data:`SCHEMA_VERSION`): one msgpack map per payload::
 
-    {"kind": "<class name>", "v": 1, "header": {"src": str, "seq": int, "stamp": float, "epoch": int}, <fields>...}
+    {"kind": "<class name>", "v": 1, "header": {"src": str, "seq": int, "stamp": float, "epoch": int, "wall": float},
+     <fields>...}
 
 - ``kind`` names the message class, so unpacking bytes as the wrong class is detected.
 - ``header.epoch`` is the sender's session id (:func:`new_epoch`, drawn once per sender process), so a
   receiver orders ``seq`` per (src, epoch) and recognises a restarted sender. It was added without a schema
   version bump: a payload without it (an older sender) decodes with ``epoch = 0``, "no epoch".
+- ``header.wall`` is the sender's host wall clock at the put (Unix seconds), for measuring the real
+  transport latency of a link; 0 (also what a payload without it decodes to) means "not given". Control never
+  reads it: every decision uses ``stamp`` and the tick.
 - Floats are msgpack float64. A ``Vec3`` is a 3-element array; a ``(T, 3)`` array (``PlanBroadcast.pos``)
   is an array of ``T`` 3-element arrays (nested lists, language-neutral, no byte-order questions).
 - Every physical float must be finite: NaN/inf is a decode error, and also refused when building a message.
@@ -73,16 +77,18 @@ class Header(WireModel):
     """Per-message header.
 
     ``src``: sender id (e.g. ``"uav3"``, ``"sim"``); ``seq``: per-publisher sequence number (starts at 0,
-    +1 per message; a plan's is its tick); ``stamp``: send time in seconds on the sender's clock (sim time in
-    lockstep, wall time in realtime); ``epoch``: the sender's session id, ``1 <= epoch <= EPOCH_MAX`` drawn
+    +1 per message; a plan's is its tick); ``stamp``: send time in seconds on the sender's clock (states, plans and
+    commands: the tick's sim time, in lockstep and in realtime alike); ``epoch``: the sender's session id, ``1 <= epoch <= EPOCH_MAX`` drawn
     at random once per sender process (:func:`new_epoch`), or 0 where the sender gives none. ``seq`` is
     ordered within one (src, epoch): a restarted sender has a new epoch and counts from its own start.
+    ``wall``: the sender's host wall clock at the put [Unix s], 0 where not given (measurement only).
     """
 
     src: Annotated[str, Field(min_length=1, max_length=64)]
     seq: Annotated[int, Field(strict=True, ge=0)]
     stamp: FiniteFloat
     epoch: Annotated[int, Field(strict=True, ge=0, le=EPOCH_MAX)] = 0
+    wall: NonNegFloat = 0.0
 
 
 def new_epoch() -> int:

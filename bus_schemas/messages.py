@@ -215,7 +215,9 @@ class LinkReport(WireModel):
     """Statistics of one incoming plan link ``src -> dst`` (UAV indices) over a run; not a message itself.
 
     ``sent`` by the sender's sequence numbers, ``received`` off the bus, ``delivered`` through the link
-    emulator, ``dropped_injected`` by it, ``lost_real`` = sent - received; latencies [ms], None if empty.
+    emulator, ``dropped_injected`` by it, ``lost_real`` = sent - received; latencies [ms], None if empty:
+    ``latency_ms_*`` the emulated delay (stamp to release), ``real_latency_ms_*`` the transport's (the
+    receiver's wall clock at arrival minus the sender's ``header.wall``, on two hosts' clocks, uncorrected).
     """
 
     src: UavId
@@ -227,6 +229,8 @@ class LinkReport(WireModel):
     lost_real: Count
     latency_ms_median: OptMs
     latency_ms_p99: OptMs
+    real_latency_ms_median: FiniteFloat | None = None  # may be < 0 across hosts before the clock correction
+    real_latency_ms_p99: FiniteFloat | None = None
 
 
 class AgentReport(Message):

@@ -188,7 +188,7 @@ class Subscription(Generic[M]):
         ring = self._ring
         if len(ring) == ring.maxlen:
             self.overwritten += 1
-        ring.append(sample)
+        ring.append((sample, time.time()))  # the host wall clock at arrival: real transport latency
         for ev in self._wakes:
             ev.set()
 
@@ -217,19 +217,21 @@ class Subscription(Generic[M]):
             return None
         return key, msg
 
-    def drain(self, max_items: int | None = None) -> list[tuple[str, M, float]]:
+    def drain(self, max_items: int | None = None, *, wall: bool = False) -> list[tuple[str, M, float]]:
         """Everything waiting, oldest first, as ``(key, message, t_recv)``; never blocks, never raises.
 
-        ``t_recv`` is the bus clock (``time.monotonic`` unless the Bus got another) when drained.
+        ``t_recv`` is the bus clock (``time.monotonic`` unless the Bus got another) when drained, or with
+        ``wall=True`` the host's wall clock [Unix s] when zenoh handed the sample over (its callback): with the
+        sender's ``header.wall``, the real one-way latency of the link (plus the two hosts' clock offset).
         """
         out: list[tuple[str, M, float]] = []
         while max_items is None or len(out) < max_items:
-            sample = self._pop()
-            if sample is None:
+            item = self._pop()
+            if item is None:
                 break
-            got = self._decode(sample)
+            got = self._decode(item[0])
             if got is not None:
-                out.append((got[0], got[1], self._clock()))
+                out.append((got[0], got[1], item[1] if wall else self._clock()))
         return out
 
     def wait(self, timeout: float | None) -> bool:
@@ -245,9 +247,9 @@ class Subscription(Generic[M]):
         """Next valid message, waiting up to ``timeout`` s (``None``: block); None if none came in time."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
-            sample = self._pop()
-            if sample is not None:
-                got = self._decode(sample)
+            item = self._pop()
+            if item is not None:
+                got = self._decode(item[0])
                 if got is not None:
                     return got[0], got[1], self._clock()
                 continue

@@ -174,3 +174,24 @@ def clock_section(statuses: dict, warned: set[int], warn_ms: float = WARN_MS) ->
             warned.discard(uav)
     worst = max((abs(v["offset_ms"]) for v in per.values()), default=None)
     return {"reference": "supervisor", "warn_ms": warn_ms, "worst_abs_offset_ms": worst, "per_uav": per}
+
+
+def correct_link_latency(links: dict, statuses: dict) -> dict:
+    """Put ``metrics.json``'s ``links[*].real_latency_ms`` (raw: the receiver's clock minus the sender's) on one
+    clock: + offset(dst) - offset(src), each agent's newest ``clock_offset_ms`` (supervisor minus agent). A
+    link whose two ends have not both measured an offset stays raw (``clock_corrected`` False). Returns
+    ``links``, changed in place."""
+    off = {u: getattr(st, "clock_offset_ms", None) for u, st in statuses.items()}
+    for name, lk in links.items():
+        real = lk.get("real_latency_ms")
+        src, dst = (int(x) for x in name.split("->"))
+        if not real or real["median"] is None or off.get(src) is None or off.get(dst) is None:
+            continue
+        corr = off[dst] - off[src]
+        real.update(
+            median=real["median"] + corr,
+            p99=None if real["p99"] is None else real["p99"] + corr,
+            clock_corrected=True,
+            clock_correction_ms=corr,
+        )
+    return links

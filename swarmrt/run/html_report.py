@@ -60,11 +60,12 @@ def _per_uav(m: dict) -> str:
 
 def _links(m: dict) -> str:
     head = ["link", "sent", "received", "delivered", "dropped (injected)", "lost (real)", "loss [%]",
-            "latency median [ms]", "latency p99 [ms]"]  # fmt: skip
+            "latency median [ms]", "latency p99 [ms]", "real latency median [ms]", "real latency p99 [ms]"]  # fmt: skip
     rows = [[html.escape(k), _f(v.get("sent"), "d"), _f(v.get("received"), "d"), _f(v.get("delivered"), "d"),
              _f(v.get("dropped_injected"), "d"), _f(v.get("lost_real"), "d"),
              _f(100 * v["injected_loss_frac"] if v.get("injected_loss_frac") is not None else None, ".1f"),
-             _f(_get(v, "latency_ms", "median"), ".1f"), _f(_get(v, "latency_ms", "p99"), ".1f")]
+             _f(_get(v, "latency_ms", "median"), ".1f"), _f(_get(v, "latency_ms", "p99"), ".1f"),
+             _f(_get(v, "real_latency_ms", "median"), ".2f"), _f(_get(v, "real_latency_ms", "p99"), ".2f")]
             for k, v in sorted(m.get("links", {}).items())]  # fmt: skip
     return _table(head, rows) if rows else "<p>No link reports.</p>"
 

@@ -11,6 +11,10 @@ Opened on a run folder that already has a ``ticks.csv`` (a restarted supervisor,
 recorder reads it back (a half-written last line dropped), feeds its rows to the live metrics and appends
 after them: the metrics of the resumed run cover every tick. Ticks that passed while no supervisor ran
 become NaN rows once newer states arrive.
+
+Wall time beside sim time: the last column, ``wall_unix``, is the supervisor host's wall clock [Unix s] when
+the tick's first state reached it (NaN: no state came), and :meth:`Recorder.wall_clock` compares the two
+clocks over the run (``metrics.json``'s ``wall_clock``).
 """
 
 from __future__ import annotations
@@ -27,6 +31,8 @@ from swarmrt.run.runlog import TICKS_CSV, TicksAppender, read_ticks_csv
 from swarmrt.scenarios import Scenario
 
 log = logging.getLogger(__name__)
+WALL_COLUMN = "wall_unix"
+"""The extra ``ticks.csv`` column of the supervisor's wall clock when the tick's first state arrived."""
 GAP_S = 0.5
 """A tick is given up on (written with NaN for its missing states) once a state this much newer arrived."""
 
@@ -41,6 +47,7 @@ class Recorder:
         self.M, self.K, self.dt = self.scenario.n_uav, cfg.steps, cfg.nmpc.dt
         self.pos = np.full((self.K + 1, self.M, 3), np.nan)
         self.t = np.full(self.K + 1, np.nan)
+        self.wall = np.full(self.K + 1, np.nan)  # [Unix s] the tick's first state reached the supervisor
         self.d_ref = self.scenario.reference.d_ref()
         self.live = LiveMetrics(self.d_ref, skip=int(round(SKIP_S / self.dt)))
         self.next_k, self.newest_k = 0, -1
@@ -48,7 +55,7 @@ class Recorder:
         self._anchor: tuple[int, float] | None = None  # a (k, t) seen, to date ticks nobody saw
         self.out.mkdir(parents=True, exist_ok=True)
         self.resumed = self._resume()
-        self.appender = TicksAppender(self.out / TICKS_CSV, self.M)
+        self.appender = TicksAppender(self.out / TICKS_CSV, self.M, extra=(WALL_COLUMN,))
         if self.appender.rows_on_disk != self.resumed:
             raise RuntimeError(f"{self.out / TICKS_CSV}: changed while it was being read")
 
@@ -64,6 +71,8 @@ class Recorder:
         if old.pos.shape[1] != self.M:
             return 0  # the appender refuses it with the reason
         self.pos[:n], self.t[:n] = old.pos[:n], old.t[:n]
+        if WALL_COLUMN in old.extra:
+            self.wall[:n] = old.extra[WALL_COLUMN][:n]
         for k in range(n):
             if np.isfinite(self.t[k]):
                 self._anchor = self._anchor or (k, float(self.t[k]))
@@ -77,12 +86,14 @@ class Recorder:
         )
         return n
 
-    def add(self, k: int, uav: int, t: float, pos) -> None:
-        """One state: tick ``k``, UAV ``uav``, sim time ``t`` [s], position (3,) [m]; out-of-range ones and
-        ticks already written are ignored."""
+    def add(self, k: int, uav: int, t: float, pos, wall: float = np.nan) -> None:
+        """One state: tick ``k``, UAV ``uav``, sim time ``t`` [s], position (3,) [m], arrived at wall clock
+        ``wall`` [Unix s]; out-of-range ones and ticks already written are ignored."""
         if not (self.next_k <= k <= self.K and 0 <= uav < self.M):
             return
         self.pos[k, uav], self.t[k] = pos, t
+        if not wall >= self.wall[k]:  # the first (NaN compares False)
+            self.wall[k] = wall
         self.newest_k = max(self.newest_k, k)
         if self._anchor is None:
             self._anchor = (k, float(t))
@@ -104,7 +115,7 @@ class Recorder:
             ref = self.ref(np.array([self.t[k]]))[0]
             if np.isfinite(self.pos[k]).any():
                 self.live.update(self.t[k], self.pos[k], ref)
-            self.appender.append(self.t[k], self.pos[k], ref)
+            self.appender.append(self.t[k], self.pos[k], ref, (self.wall[k],))
             self.next_k += 1
             n += 1
         return n
@@ -145,6 +156,18 @@ class Recorder:
             [round(a * self.dt, 6), round(b * self.dt, 6)]
             for a, b in zip(starts[keep], ends[keep], strict=True)
         ]
+
+    def wall_clock(self) -> dict:
+        """``metrics.json``'s ``wall_clock``: the first and last written tick's wall clock [Unix s] and sim
+        time [s], both spans and ``lag_s`` = wall span - sim span (> 0: the run fell behind real time)."""
+        w, t = self.wall[: self.next_k], self.t[: self.next_k]
+        ok = np.nonzero(np.isfinite(w) & np.isfinite(t))[0]
+        if not len(ok):
+            return {"first_unix": None, "last_unix": None, "sim_s": None, "wall_s": None, "lag_s": None}
+        a, b = ok[0], ok[-1]
+        sim_s, wall_s = float(t[b] - t[a]), float(w[b] - w[a])
+        return {"first_unix": float(w[a]), "last_unix": float(w[b]), "sim_s": sim_s, "wall_s": wall_s,
+                "lag_s": wall_s - sim_s}  # fmt: skip
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``t`` (K',), ``pos`` and ``ref`` (K', M, 3) of the complete ticks (what the metrics are over)."""

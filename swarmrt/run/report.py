@@ -4,7 +4,11 @@ Tracking and formation RMSE skip the first ``skip_s`` = 1 s (take-off transients
 minimum separation counts every tick. Link counters are UAV->UAV plan links as seen by the receiver:
 ``sent`` from sequence numbers, ``dropped_injected`` by the emulator, ``lost_real`` by the transport;
 ``latency_ms`` is the emulated one-way delay from the plan's stamp to its release (the tick granularity
-of lockstep included), not the transport latency (see ``swarmrt bench bus`` for that).
+of lockstep included), not the transport latency. ``real_latency_ms`` is the transport's, measured on every
+plan of a run over the bus (the receiver's wall clock when zenoh handed the sample over minus the sender's
+``header.wall``; with ``clock_corrected`` the supervisor added the two hosts' measured clock offsets,
+``clock_correction_ms``, :func:`swarmrt.timesync.correct_link_latency`); null in the in-process runner.
+``real_loss_frac`` = ``lost_real`` / ``sent``: what the network and zenoh lost, the emulated drops apart.
 
 ``status``: ``running`` (a checkpoint written during the run), ``complete`` (the sim announced the end)
 or ``aborted`` (stopped, or the sim lost, before that). ``verdict`` (:func:`verdict`): ``safety_violation``
@@ -117,6 +121,13 @@ def assemble(
                 "lost_real": lk.lost_real,
                 "injected_loss_frac": lk.dropped_injected / lk.received if lk.received else None,
                 "latency_ms": {"median": lk.latency_ms_median, "p99": lk.latency_ms_p99},
+                "real_loss_frac": lk.lost_real / lk.sent if lk.sent else None,
+                "real_latency_ms": {
+                    "median": getattr(lk, "real_latency_ms_median", None),
+                    "p99": getattr(lk, "real_latency_ms_p99", None),
+                    "clock_corrected": False,
+                    "clock_correction_ms": None,
+                },
             }
     sim = sim_section(sim_report)
     for uav, entry in per_uav.items():

@@ -135,13 +135,16 @@ class TicksAppender:
     cuts off a half-written last line, and appends after the rows already there (``rows_on_disk``).
     Each flush is one ``os.write`` of whole lines on an ``O_APPEND`` descriptor (then ``fsync`` unless
     ``sync=False``): a reader, or a killed writer's folder, has whole rows up to the last flush.
-    ``pos``/``ref`` (M, 3) [m], ``t`` [s].
+    ``pos``/``ref`` (M, 3) [m], ``t`` [s]; ``extra`` names extra columns (after the pairs), one value each.
     """
 
-    def __init__(self, path: PathLike, m: int, pairs: Sequence[Pair] | None = None) -> None:
+    def __init__(
+        self, path: PathLike, m: int, pairs: Sequence[Pair] | None = None, extra: Sequence[str] = ()
+    ) -> None:
         self.path, self.m = Path(path), int(m)
         self.pairs = all_pairs(self.m) if pairs is None else [(int(i), int(j)) for i, j in pairs]
-        self.header = ticks_header(self.m, self.pairs)
+        self.extra = [str(e) for e in extra]
+        self.header = ticks_header(self.m, self.pairs, self.extra)
         self._buf: list[str] = []
         self.rows_on_disk = self._prepare()
         self.rows = self.rows_on_disk
@@ -170,8 +173,10 @@ class TicksAppender:
             )
         return len(lines) - 1
 
-    def append(self, t: float, pos: np.ndarray, ref: np.ndarray) -> None:
-        """Buffer one tick's row (written by the next :meth:`flush`)."""
+    def append(self, t: float, pos: np.ndarray, ref: np.ndarray, extra: Sequence[float] = ()) -> None:
+        """Buffer one tick's row (written by the next :meth:`flush`); ``extra``: one value per extra column."""
+        if len(extra) != len(self.extra):
+            raise ValueError(f"{len(extra)} extra values for the extra columns {self.extra}")
         pos = np.asarray(pos, dtype=float).reshape(1, self.m, 3)
         ref = np.asarray(ref, dtype=float).reshape(1, self.m, 3)
         err = tracking_errors(pos, ref)[0]  # the same functions as write_ticks_csv: the same bytes
@@ -180,7 +185,7 @@ class TicksAppender:
         vals = [float(t)]
         for i in range(self.m):
             vals += [*pos[i], *ref[i], err[i]]
-        vals += list(dist)
+        vals += [*dist, *extra]
         self._buf.append(",".join(_fmt(x) for x in vals) + _EOL)
         self.rows += 1
 

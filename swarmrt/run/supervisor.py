@@ -62,7 +62,7 @@ from swarmrt.run.report import assemble, gaps, judge
 from swarmrt.run.runlog import METRICS_JSON, write_run_folder
 from swarmrt.runcontrol import ControlSource, trusted_control
 from swarmrt.security.src import src_matches
-from swarmrt.timesync import TimeServer, clock_section
+from swarmrt.timesync import TimeServer, clock_section, correct_link_latency
 
 log = logging.getLogger("swarmrt.run.supervisor")  # not __name__: it runs as __main__
 ALIVE_EVERY_S = 0.005  # liveliness is looked at this often (wall; a drain of its ring, cheap)
@@ -167,8 +167,8 @@ class Supervisor:
         )  # fmt: skip
         while not (stop is not None and stop.requested):
             arrived.clear()  # before the drains: a sample arriving during them sets it again
-            for key, s, _ in states.drain():
-                self.rec.add(s.k, s.uav, s.t, s.pos)
+            for key, s, wall in states.drain(wall=True):
+                self.rec.add(s.k, s.uav, s.t, s.pos, wall)
                 if mc is not None:
                     mc.state(key, s)
             if self.rec.advance():
@@ -234,8 +234,8 @@ class Supervisor:
             log.warning("stop requested (signal): writing what arrived so far")
         if stop is not None and hasattr(stop, "disarm"):
             stop.disarm()  # the loop has ended: finish writing, however long the plots take
-        for key, s, _ in states.drain():
-            self.rec.add(s.k, s.uav, s.t, s.pos)
+        for key, s, wall in states.drain(wall=True):
+            self.rec.add(s.k, s.uav, s.t, s.pos, wall)
             if mc is not None:
                 mc.state(key, s)
         self.rec.advance(final=True)
@@ -418,9 +418,11 @@ class Supervisor:
                 "config_fingerprint": self._fingerprint,
                 "config_mismatches": dict(self.config_mismatches),
                 "host_clocks": clock_section(self.statuses, self._clock_warned),
+                "wall_clock": self.rec.wall_clock(),
                 "vehicle": self._vehicle(),
             },
         )
+        correct_link_latency(m["links"], self.statuses)
         return judge(m, self.cfg)
 
     def _security(self) -> dict:

@@ -31,10 +31,22 @@ def test_faulty_links_formation_holds_and_processes_are_separate(launch):
         assert lk["lost_real"] == 0, name
         assert 0.08 <= lk["dropped_injected"] / lk["received"] <= 0.35, name
         assert lk["latency_ms"]["median"] == pytest.approx(100.0, abs=1e-6)
+        # the transport's own latency, measured on every plan (loopback: well under a millisecond typically,
+        # far below the emulated 100 ms), on one clock: the supervisor corrected by the measured offsets
+        real = lk["real_latency_ms"]
+        assert 0.0 < real["median"] < 20.0 and real["median"] <= real["p99"] < 100.0, (name, real)
+        assert real["clock_corrected"] and abs(real["clock_correction_ms"]) < 5.0, (name, real)
+        assert lk["real_loss_frac"] == 0.0, name
     assert all(not u["torch_loaded"] for u in m["per_uav"].values())  # cv + zero: no torch in agents
     assert m["decode_errors"] == 0 and m["sim_time_s"] == pytest.approx(cfg.duration_s)
     for name in ("ticks.csv", "trajectories_3d.png", "distances.png", "tracking.png"):
         assert (out / name).stat().st_size > 0
+    # wall time beside sim time: the supervisor's wall clock per tick, in order, spanning the run
+    wall = read_ticks_csv(out / "ticks.csv").extra["wall_unix"]
+    assert np.all(np.isfinite(wall)) and np.all(np.diff(wall) >= 0), wall
+    wc = m["wall_clock"]
+    assert wc["first_unix"] == wall[0] and wc["last_unix"] == wall[-1]
+    assert wc["sim_s"] == pytest.approx(cfg.duration_s, abs=cfg.nmpc.dt) and wc["wall_s"] > 0
 
 
 @pytest.mark.parametrize("faults", [(), ("links.default.loss=0.15", "links.default.delay_ms=100")])

@@ -10,7 +10,7 @@ import pytest
 
 from swarmrt.bus import Bus, loopback_config
 from swarmrt.run.launch import free_ports
-from swarmrt.timesync import TimeProbe, TimeServer, best, clock_section, offset_rtt
+from swarmrt.timesync import TimeProbe, TimeServer, best, clock_section, correct_link_latency, offset_rtt
 
 
 def test_offset_and_round_trip():
@@ -58,3 +58,23 @@ def test_metrics_section_and_its_warning(caplog):
     caplog.clear()
     clock_section({1: St(-12.0)}, warned)
     assert "uav1" not in caplog.text  # once, not at every checkpoint
+
+
+def test_link_latency_is_put_on_the_supervisor_clock():
+    """A plan 1->0 leaves uav1 at its clock's 100.000 s and arrives at uav0's 100.012 s: raw 12 ms. uav1's
+    clock is 5 ms behind the supervisor's (offset +5), uav0's 3 ms ahead (offset -3): on the supervisor's
+    clock it left at 100.005 and arrived at 100.009, so the link took 4 ms = 12 + (-3) - 5."""
+
+    class St:
+        def __init__(self, off):
+            self.clock_offset_ms = off
+
+    def raw():
+        return {"median": 12.0, "p99": 20.0, "clock_corrected": False, "clock_correction_ms": None}
+
+    links = {"1->0": {"real_latency_ms": raw()}, "2->0": {"real_latency_ms": raw()}}
+    correct_link_latency(links, {0: St(-3.0), 1: St(5.0), 2: St(None)})
+    assert links["1->0"]["real_latency_ms"] == {
+        "median": 4.0, "p99": 12.0, "clock_corrected": True, "clock_correction_ms": -8.0
+    }  # fmt: skip
+    assert links["2->0"]["real_latency_ms"] == raw()  # uav2 measured no offset yet: left raw
