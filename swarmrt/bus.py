@@ -353,6 +353,21 @@ class Bus:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
+    def tls_only(self) -> bool:
+        """Whether this session talks only over ``tls/`` endpoints: it connects to some, all of them TLS, and
+        listens on none but TLS (a client of a TLS router, or a TLS-only peer)."""
+        cfg = self.cfg.to_zenoh()
+        connect = json.loads(cfg.get_json("connect/endpoints") or "[]")
+        mode = json.loads(cfg.get_json("mode") or '"peer"')
+        listen = json.loads(cfg.get_json("listen/endpoints") or "[]")
+        if isinstance(connect, dict):
+            connect = connect.get(mode, [])
+        if isinstance(listen, dict):
+            listen = listen.get(mode, [])
+        if mode == "client":
+            listen = []  # a client never listens
+        return bool(connect) and all(str(e).startswith("tls/") for e in [*connect, *listen])
+
     @property
     def session(self) -> zenoh.Session:
         """The raw zenoh session (escape hatch for benchmarks; application code should not need it)."""

@@ -78,6 +78,11 @@ class Supervisor:
         self.statuses: dict[int, AgentStatus] = {}
         self._clock_warned: set[int] = set()  # agents whose host clock is off by more than timesync.WARN_MS
         self._fingerprint = config_fingerprint(cfg)  # the swarm's reference (swarmrt.configgate)
+        try:
+            self._tls = bool(bus.tls_only())
+        except Exception as exc:  # metrics only: never a reason not to record the run
+            log.debug("cannot tell whether the session is TLS-only: %s", exc)
+            self._tls = False
         self.config_mismatches: dict[str, str] = {}  # process -> the other fingerprint it announced
         self.sim_report: dict[int, SimReport] = {}  # the sim's final report, by part
         self.ctrl = ControlSource.from_env()
@@ -427,14 +432,16 @@ class Supervisor:
 
     def _security(self) -> dict:
         """``metrics.json``'s ``security``: whether the bus ran over mTLS with the router's ACL (from the
-        config), and ``src_mismatch_dropped``, messages dropped because ``header.src`` did not match their key,
-        summed over this supervisor, the sim's report and the agents' reports that arrived. The launcher adds
-        the router's ``refused_links`` and ``denied_messages`` at the end of a secure run."""
+                config), and ``src_mismatch_dropped``, messages dropped because ``header.src`` did not match their key,
+                summed over this supervisor, the sim's report and the agents' reports that arrived. The launcher adds
+                the router's ``refused_links`` and ``denied_messages`` at the end of a secure run. A supervisor deployed by
+        hand reports ``tls`` from its own session (only ``tls/`` endpoints) and ``acl`` as None: the ACL is in the
+        router's config, which it cannot see."""
         sim = self.sim_report.get(0)
         drops = self.src_mismatch + (sim.src_mismatch_dropped if sim is not None else 0)
         drops += sum(r.src_mismatch_dropped for r in self.reports.values())
         on = self.cfg.security.enabled
-        return {"tls": on, "acl": on, "src_mismatch_dropped": drops}
+        return {"tls": on or self._tls, "acl": True if on else None, "src_mismatch_dropped": drops}
 
     def _vehicle(self) -> dict:
         """``metrics.json``'s ``vehicle``: ``backend``, ``flavour`` (MAVLink only) and ``per_uav`` (``"uav0"``
