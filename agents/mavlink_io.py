@@ -31,6 +31,8 @@ class MavlinkLink:
     conn: object
     stats: VehicleStats
     _stop: threading.Event
+    _param_errors: set[str]  # parameters that did not decode (each logged once)
+    _param_guessed: bool  # the parameter encoding was not announced, taken by the autopilot (logged once)
 
     def _send(self, msg) -> bool:
         try:
@@ -105,8 +107,29 @@ class MavlinkLink:
         elif t == "AUTOPILOT_VERSION":
             self.capabilities = m.capabilities
         elif t == "PARAM_VALUE" and self.capabilities is not None:
-            bytewise = bool(self.capabilities & mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)
-            self.params[m.param_id] = decode_param(m.param_value, m.param_type, bytewise)
+            try:
+                self.params[m.param_id] = decode_param(m.param_value, m.param_type, self._param_bytewise())
+            except ValueError as exc:  # never let one parameter end the receiver thread
+                self.stats.decode_errors += 1
+                if m.param_id not in self._param_errors:
+                    self._param_errors.add(m.param_id)
+                    log.warning("sys%d: parameter %s not decoded: %s", self.sysid, m.param_id, exc)
+
+    def _param_bytewise(self) -> bool:
+        """The integer parameter encoding: the one AUTOPILOT_VERSION announces; with neither bit (a MAVSDK-based
+        autopilot announces only MAVLINK2, and its ParamServer sends integers bytewise) by the autopilot:
+        C-cast for ArduPilot, else bytewise (PX4's)."""
+        caps = self.capabilities or 0
+        if caps & mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE:
+            return True
+        if caps & mav.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST:
+            return False
+        bytewise = self.autopilot != mav.MAV_AUTOPILOT_ARDUPILOTMEGA
+        if not self._param_guessed:
+            self._param_guessed = True
+            log.info("sys%d: AUTOPILOT_VERSION announces no parameter encoding (capabilities %#x): taking %s",
+                     self.sysid, caps, "bytewise" if bytewise else "C-cast")  # fmt: skip
+        return bytewise
 
     def _service(self) -> None:
         """1 Hz heartbeat; start-up requests re-sent each second until answered."""

@@ -9,7 +9,8 @@ seconds old); :meth:`state` hands out the newest ``LOCAL_POSITION_NED`` and coun
 out (``stats.skipped``). A service thread (10 Hz) sends the heartbeat and runs the start-up: once the
 autopilot's heartbeat is seen it asks for LOCAL_POSITION_NED at ``rate_hz`` (>= 20 Hz), ATTITUDE, SYS_STATUS
 and EXTENDED_SYS_STATE (``SET_MESSAGE_INTERVAL``, re-sent until ACKed), requests AUTOPILOT_VERSION (its
-capability bits decide the parameter encoding: PX4 bytewise, ArduPilot C-cast) and then reads
+capability bits decide the parameter encoding: PX4 bytewise, ArduPilot C-cast; neither announced: by the
+autopilot, as MAVSDK's server does not announce its bytewise one) and then reads
 ``COM_OF_LOSS_T`` and ``COM_OBL_RC_ACT`` (PX4; ``vehicle.params``).
 
 Modes: the autopilot's heartbeat says which (``MAV_AUTOPILOT_PX4``, or ``GENERIC`` from a MAVSDK-based
@@ -103,6 +104,8 @@ class MavlinkVehicle(MavlinkLink):
         self._acks: dict[int, int] = {}  # command -> result of its newest ACK
         self.params: dict[str, float | int] = {}
         self._raw_params: dict[str, tuple[float, int]] = {}
+        self._param_errors: set[str] = set()
+        self._param_guessed = False
         self.autopilot: int | None = None  # MAV_AUTOPILOT of its heartbeat
         self.capabilities: int | None = None
         self._mode_seen: int | None = None
