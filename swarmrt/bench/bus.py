@@ -18,6 +18,12 @@ cost that the message's own ``header.stamp`` age includes).
 ``rtt_half_ms`` (round trip / 2, measured by the sender) is reported as a cross-check. Phases per transport:
 ping-pong at ``--rate`` Hz (default 50), back-to-back ping-pong ("max"), then a flood of ``--flood`` messages
 for throughput (messages delivered per second at the receiver). Ring channels hold 1024 samples here.
+
+TLS against TCP: the paced phase of ``swarmrt`` and ``swarmrt-tls`` runs with both pairs open, in
+``--rounds`` alternating rounds (TCP, TLS, TLS, TCP, ...), so a change in the shared machine's load hits both
+alike; each row's paced samples are its rounds pooled, ``ratio_tls_vs_tcp_50hz`` is the pooled medians' ratio
+and ``tls_vs_tcp_rounds.ratios`` each round's (their spread is the measurement's noise). Measured before the
+rounds, with the two transports ten seconds apart: the ratio moved between 1.00 and 1.31 from run to run.
 """
 
 from __future__ import annotations
@@ -325,14 +331,43 @@ def _quantiles(x: list[float], scale: float = 1e3) -> dict[str, float]:
     return dict(zip(("median", "p90", "p99", "max"), map(float, q), strict=True))
 
 
-def measure(transports: list[str], samples: int, max_samples: int, flood: int, rate: float) -> dict[str, Any]:
+def _merge(parts: list[dict[str, Any]]) -> dict[str, Any]:
+    """Ping-pong results of several rounds as one."""
+    out: dict[str, Any] = {k: [x for p in parts for x in p[k]] for k in ("oneway", "built", "rtt")}
+    out["lost"] = sum(p["lost"] for p in parts)
+    out["rate"] = float(np.mean([p["rate"] for p in parts]))
+    return out
+
+
+def _paced_rounds(names: list[str], samples: int, rate: float, rounds: int) -> tuple[dict, dict]:
+    """The paced phase of ``names`` (both pairs open) in ``rounds`` alternating rounds; returns the pooled
+    results per name and ``{"rounds", "per_round", "ratios"}`` (each round's median ratio, names[1] / names[0])."""
+    per = max(1, samples // rounds)
+    parts: dict[str, list[dict[str, Any]]] = {n: [] for n in names}
+    with contextlib.ExitStack() as stack:
+        eps = {n: stack.enter_context(_Pair(n)) for n in names}
+        for r in range(rounds):
+            for n in names if r % 2 == 0 else names[::-1]:
+                parts[n].append(_pingpong(eps[n], per, 1.0 / rate, warmup=20 if r < 2 else 5))
+    ratios = [float(np.median(b["oneway"]) / np.median(a["oneway"]))
+              for a, b in zip(parts[names[0]], parts[names[1]], strict=True) if a["oneway"] and b["oneway"]]  # fmt: skip
+    return {n: _merge(p) for n, p in parts.items()}, {"rounds": rounds, "per_round": per, "ratios": ratios}
+
+
+def measure(
+    transports: list[str], samples: int, max_samples: int, flood: int, rate: float, rounds: int = 10
+) -> dict[str, Any]:
     """Run every phase for each transport; returns the JSON-ready report."""
     from tqdm import tqdm
 
+    paired = ["swarmrt", "swarmrt-tls"]
+    paced, tls_rounds = {}, None
+    if set(paired) <= set(transports) and rounds > 1:
+        paced, tls_rounds = _paced_rounds(paired, samples, rate, rounds)
     rows: list[dict[str, Any]] = []
     for name in tqdm(transports, desc="bench bus", unit="transport", file=sys.stderr, disable=None):
         with _Pair(name) as ep:
-            slow = _pingpong(ep, samples, 1.0 / rate, warmup=20)
+            slow = paced.get(name) or _pingpong(ep, samples, 1.0 / rate, warmup=20)
             fast = _pingpong(ep, max_samples, 0.0, warmup=200)
             fl = _flood(ep, flood)
         for tag, res, thr in ((rate, slow, slow["rate"]), ("max", fast, fl["throughput"])):
@@ -363,6 +398,7 @@ def measure(transports: list[str], samples: int, max_samples: int, flood: int, r
         "transports": rows,
         "ratio_swarmrt_vs_zenoh_50hz": ratio,
         "ratio_tls_vs_tcp_50hz": ratio_tls,
+        "tls_vs_tcp_rounds": tls_rounds,
         "payload_bytes": _payload_bytes(),
         "ratio_incl_build_50hz": ours_b / raw_b if ours_b is not None and raw_b else None,
         "method": "one-way = receiver CLOCK_MONOTONIC stamp after decode - sender stamp just before put() "
@@ -400,6 +436,10 @@ def _print_table(rep: dict[str, Any]) -> None:
     if rep["ratio_tls_vs_tcp_50hz"] is not None:
         print(f"swarmrt-tls/swarmrt median ratio at 50 Hz: {rep['ratio_tls_vs_tcp_50hz']:.2f} (target <= 1.3: "
               f"{'met' if rep['targets']['tls_met'] else 'MISSED'})")  # fmt: skip
+    if rep.get("tls_vs_tcp_rounds"):
+        r = rep["tls_vs_tcp_rounds"]["ratios"]
+        print(f"  per round ({len(r)} rounds, alternating): median {np.median(r):.2f}, min {min(r):.2f}, "
+              f"max {max(r):.2f}")  # fmt: skip
 
 
 def _finite(obj: Any) -> Any:
@@ -435,6 +475,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--transports", default=",".join(TRANSPORTS), help=f"comma list of {','.join(TRANSPORTS)}"
     )
+    parser.add_argument("--rounds", type=int, default=10,
+                        help="alternating rounds of the swarmrt / swarmrt-tls paced phase (1: one after the other)")  # fmt: skip
     parser.add_argument("--check", action="store_true", help="exit 1 if the latency targets are missed")
 
 
@@ -444,7 +486,10 @@ def run(args: argparse.Namespace) -> int:
     if set(names) - set(TRANSPORTS) or min(args.samples, args.max_samples, args.flood) < 1 or args.rate <= 0:
         print(f"bench bus: bad arguments (transports are {','.join(TRANSPORTS)})", file=sys.stderr)
         return 2
-    rep = measure(names, args.samples, args.max_samples, args.flood, args.rate)
+    if args.rounds < 1:
+        print("bench bus: --rounds must be >= 1", file=sys.stderr)
+        return 2
+    rep = measure(names, args.samples, args.max_samples, args.flood, args.rate, args.rounds)
     _print_table(rep)
     if args.json:
         write_json_atomic(args.json, rep)

@@ -18,6 +18,8 @@ def test_bench_bus_has_a_tls_transport_and_cleans_its_pki():
         r = rows[(name, 50)]
         assert r["samples"] == 20 and r["lost"] == 0 and r["oneway_ms"]["median"] > 0
     assert rep["ratio_tls_vs_tcp_50hz"] > 0 and rep["targets"]["tls_met"] in (True, False)
+    rounds = rep["tls_vs_tcp_rounds"]  # the paced phase in alternating rounds, both pairs open
+    assert rounds["rounds"] == 10 and rounds["per_round"] == 2 and len(rounds["ratios"]) == 10, rounds
     assert set(Path(tempfile.gettempdir()).glob("swarmrt-bench-pki-*")) == before, (
         "the bench PKI was left behind"
     )
