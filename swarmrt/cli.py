@@ -7,7 +7,7 @@ swarmrt replay RUN_DIR [--speed X] [--bus]    play run.mcap back into the live v
 swarmrt sim --config CONFIG.yaml --standalone   the sim alone as MAVLink autopilots (vehicle.backend: mavlink)
 swarmrt agent|sim|supervisor|router ...     one process role (field bring-up, systemd units; see --help)
 swarmrt status|estop|mode ...                the operator's console: who is alive, E-stop, mode requests
-swarmrt bench nmpc|bus|predict|residual|swarm [--json FILE]   benchmarks (print a table, write JSON)
+swarmrt bench nmpc|bus|predict|residual|swarm|mavlink [--json FILE]   benchmarks (print a table, write JSON)
 swarmrt eval prediction|control|formation|noise|horizon|tsne|faults    the paper's tables and figures; the fault table
 swarmrt train predictor|residual|refiner                        learned models (torch)
 """
@@ -29,6 +29,10 @@ BENCHES = {
     "predict": ("swarmrt.bench.predict", "latency of one forward pass per predictor for 70 agents x 8 x 3"),
     "residual": ("swarmrt.bench.residual", "latency of one residual estimate (DDIM) for 1 and 70 agents"),
     "swarm": ("swarmrt.bench.swarm", "lockstep runs with 3/10/30 UAVs as real processes: tick cost, memory"),
+    "mavlink": (
+        "swarmrt.bench.mavlink",
+        "setpoint/telemetry latency over MAVLink to the simulated autopilot; agent CPU per tick vs the bus",
+    ),
 }
 
 
