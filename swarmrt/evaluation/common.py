@@ -20,10 +20,13 @@ from __future__ import annotations
 import argparse
 import multiprocessing
 import os
+import platform
+import shlex
 import sys
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -186,6 +189,19 @@ def add_common_arguments(
     p.add_argument(
         "--png", type=Path, default=None, help="save the figure here (default: next to --json, or skip)"
     )
+    add_html_argument(p)
+
+
+def add_html_argument(p: argparse.ArgumentParser) -> None:
+    """``--html F``: the evaluation's self-contained HTML page (see :func:`write_html`)."""
+    p.add_argument(
+        "--html",
+        type=Path,
+        default=None,
+        metavar="F",
+        help="also write one self-contained HTML page here: the command line, the table(s) of the results, "
+        "the figure (embedded), the protocol and the provenance (git revision, date)",
+    )
 
 
 def parse_methods(text: str) -> list[str]:
@@ -196,11 +212,60 @@ def parse_methods(text: str) -> list[str]:
 
 
 def save_outputs(args: argparse.Namespace, name: str, plot, data, payload: dict[str, Any]) -> None:
-    """``plot(data, png)`` to ``--png`` (default: beside ``--json``, else ``eval_<name>.png``), then the JSON."""
-    png = args.png or (args.json.with_suffix(".png") if args.json is not None else Path(f"eval_{name}.png"))
+    """``plot(data, png)`` to ``--png`` (default: beside ``--json``, else beside ``--html``, else
+    ``eval_<name>.png``), then the JSON, then with ``--html F`` the page of ``payload["rows"]``, the PNG and
+    ``payload["protocol"]``."""
+    beside = next((f for f in (args.json, getattr(args, "html", None)) if f is not None), None)
+    png = args.png or (beside.with_suffix(".png") if beside is not None else Path(f"eval_{name}.png"))
     plot(data, png)
     print(f"wrote {png}")
     write_json(args.json, payload)
+    write_html(args, name, payload.get("rows", []), png, payload.get("protocol"), payload.get("machine"))
+
+
+def command_line(args: argparse.Namespace, name: str) -> str:
+    """The command that ran ``swarmrt eval <name>``: ``sys.argv`` when it holds it, else (``main([...])``
+    called from Python) rebuilt from the parsed options, defaults included, and marked so."""
+    argv = sys.argv[1:]
+    if any(argv[i : i + 2] == ["eval", name] for i in range(len(argv))):
+        return shlex.join(["swarmrt", *argv])
+    words = ["swarmrt", "eval", name]
+    for key, value in vars(args).items():
+        if key.startswith("_") or key in ("command", "eval", "log_level") or value is None or value is False:
+            continue
+        flag = "--" + key.replace("_", "-")
+        for v in value if isinstance(value, list) else [value]:
+            words += [flag] if v is True else [flag, str(v)]
+    return shlex.join(words) + "   # rebuilt from the parsed options"
+
+
+def provenance(machine: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Where and when a page was written: ``machine`` (a payload's machine info) if given, else the git
+    revision, Python and platform of this process; plus the date (UTC)."""
+    from swarmrt.provenance import git_revision
+
+    info = dict(machine) if machine else {"git": git_revision(), "python": sys.version.split()[0],
+                                          "platform": platform.platform()}  # fmt: skip
+    return {**info, "date (UTC)": datetime.now(UTC).isoformat(timespec="seconds")}
+
+
+def write_html(
+    args: argparse.Namespace,
+    name: str,
+    tables: list[dict[str, Any]] | dict[str, list[dict[str, Any]]],
+    png: Path | None = None,
+    protocol: str | None = None,
+    machine: dict[str, Any] | None = None,
+) -> None:
+    """With ``--html F``: write ``tables`` (rows, or ``{name: rows}``), ``png`` and ``protocol`` as one
+    self-contained page (:func:`swarmrt.run.html_eval.write_table_html`); nothing without it."""
+    if getattr(args, "html", None) is None:
+        return
+    from swarmrt.run.html_eval import write_table_html
+
+    path = write_table_html(args.html, f"swarmrt eval {name}", command_line(args, name), tables, png,
+                            protocol, provenance(machine))  # fmt: skip
+    print(f"wrote {path}")
 
 
 def case_tree(base: dict[str, Any], method: str, ckpt_dir: Path | None) -> dict[str, Any]:

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from swarmrt.evaluation.common import add_html_argument, write_html
 from swarmrt.predictor.methods import (
     CKPT_DIR,
     classical_methods,
@@ -173,6 +174,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--stride", type=int, default=1, help="window stride on the real sets")
     p.add_argument("--threads", type=int, default=2, help="torch intra-op threads (default 2)")
     p.add_argument("--json", type=Path, default=None, help="write Table I as JSON")
+    add_html_argument(p)
 
 
 def _average(table: dict) -> list[dict]:
@@ -243,4 +245,5 @@ def run(args: argparse.Namespace) -> int:
 
         atomic_write_json(args.json, {"datasets": table, "protocol": __doc__.strip()})
         print(f"wrote {args.json}")
+    write_html(args, "prediction", table, None, __doc__.strip())  # no figure: one table per dataset
     return 0

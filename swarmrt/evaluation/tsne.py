@@ -22,6 +22,7 @@ import numpy as np
 
 from swarmrt.evaluation.common import (
     METHODS,
+    add_html_argument,
     check_methods,
     fmt,
     mean_std,
@@ -53,6 +54,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=10, help="random window subsets for mean ± std (default 10)")
     p.add_argument("--json", type=Path, default=None, help="write the numbers (and the embedding) as JSON")
     p.add_argument("--png", type=Path, default=None, help="figure path (default: next to --json)")
+    add_html_argument(p)
 
 
 def run(args: argparse.Namespace) -> int:
