@@ -24,6 +24,11 @@ COMPID = 191  # MAV_COMP_ID_ONBOARD_COMPUTER
 STREAMS = ("LOCAL_POSITION_NED", "ATTITUDE", "SYS_STATUS", "EXTENDED_SYS_STATE")
 
 
+def same_param(got: object, want: float) -> bool:
+    """A parameter read back (float) equal to ``want`` to REAL32 precision."""
+    return isinstance(got, float) and abs(got - want) <= 1e-6 * max(1.0, abs(want))
+
+
 class MavlinkLink:
     """Sending and the two threads of a MAVLink vehicle (see the module docstring)."""
 
@@ -33,6 +38,8 @@ class MavlinkLink:
     _stop: threading.Event
     _param_errors: set[str]  # parameters that did not decode (each logged once)
     _param_guessed: bool  # the parameter encoding was not announced, taken by the autopilot (logged once)
+    set_params: dict[str, float]  # written at start-up (MavlinkVehicle.params_written)
+    _param_sent: set[str]  # set_params names whose PARAM_SET was logged
 
     def _send(self, msg) -> bool:
         try:
@@ -131,6 +138,18 @@ class MavlinkLink:
                      self.sysid, caps, "bytewise" if bytewise else "C-cast")  # fmt: skip
         return bytewise
 
+    def _write_params(self) -> None:
+        """PARAM_SET (REAL32) of every ``set_params`` value the autopilot has not echoed yet (logged once each)."""
+        for name, value in self.set_params.items():
+            got = self.params.get(name)
+            if same_param(got, value):
+                continue
+            if name not in self._param_sent:
+                self._param_sent.add(name)
+                log.info("sys%d: setting %s = %g (was %s)", self.sysid, name, value, got)
+            self._send(mav.MAVLink_param_set_message(self.sysid, 1, name.encode(), float(value),
+                                                     mav.MAV_PARAM_TYPE_REAL32))  # fmt: skip
+
     def _service(self) -> None:
         """1 Hz heartbeat; start-up requests re-sent each second until answered."""
         hb_next = setup_next = 0.0
@@ -167,7 +186,11 @@ class MavlinkLink:
                 self._command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
             elif not self.has_origin:
                 self._command(mav.MAV_CMD_REQUEST_MESSAGE, mav.MAVLINK_MSG_ID_HOME_POSITION)
-            elif self.is_px4():
-                for name in ("COM_OF_LOSS_T", "COM_OBL_RC_ACT"):
-                    if name not in self.params:
-                        self._send(mav.MAVLink_param_request_read_message(self.sysid, 1, name.encode(), -1))
+            else:
+                if self.is_px4():
+                    for name in ("COM_OF_LOSS_T", "COM_OBL_RC_ACT"):
+                        if name not in self.params:
+                            self._send(
+                                mav.MAVLink_param_request_read_message(self.sysid, 1, name.encode(), -1)
+                            )
+                self._write_params()

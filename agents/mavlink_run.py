@@ -137,6 +137,7 @@ class TickedVehicle:
         until(lambda: mv.link_up(), "autopilot heartbeat")
         until(lambda: mv.has_position, "LOCAL_POSITION_NED")
         until(lambda: mv.has_origin, "HOME_POSITION (vehicle.geo_origin)")
+        until(lambda: mv.params_written, f"writing {', '.join(mv.set_params)}")
         if mv.is_px4():
             self._keepalive.start()
             until(lambda: mv.request_mode("offboard"), "OFFBOARD")
@@ -189,6 +190,9 @@ def for_run(bus: Bus, cfg: RunConfig, uav: int, url: str | None = None, home=Non
         heartbeat_timeout_s=v.heartbeat_timeout_s,
         geo_origin=v.geo_origin,
         signing_key=read_key(v.key_file(uav)) if v.signing_key_file else None,
+        set_params={"GUID_TIMEOUT": v.guid_timeout_s}
+        if v.flavour == "ardupilot" and v.guid_timeout_s is not None
+        else None,
     )
     tv = TickedVehicle(mv, bus, cfg.swarm)
     try:

@@ -46,7 +46,7 @@ import numpy as np
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
-from agents.mavlink_io import COMPID, MavlinkLink
+from agents.mavlink_io import COMPID, MavlinkLink, same_param
 from agents.vehicle import Setpoint, VehicleMode, VehicleState, VehicleStats
 from swarmrt.frames import enu_to_ned, ned_to_enu
 from swarmrt.mavlink_codec import force_mavlink2, setup_signing
@@ -63,7 +63,9 @@ class MavlinkVehicle(MavlinkLink):
     """The autopilot of system ``sysid`` on ``url``; ``origin`` its LOCAL_NED origin in world ENU (3,) [m].
 
     ``rate_hz``: LOCAL_POSITION_NED rate asked for; ``heartbeat_timeout_s``: ``link_up`` is False once nothing
-    came from the autopilot for longer; ``lost_after_s``: ``health`` "lost" once the newest position is older.
+    came from the autopilot for longer; ``lost_after_s``: ``health`` "lost" once the newest position is older;
+    ``set_params``: REAL32 parameters written (PARAM_SET, re-sent until the autopilot's PARAM_VALUE echoes the
+    value) once the parameter encoding is known, :attr:`params_written` when all are.
     """
 
     def __init__(
@@ -79,6 +81,7 @@ class MavlinkVehicle(MavlinkLink):
         signing_key: bytes | None = None,
         lost_after_s: float = 0.5,
         clock: Callable[[], float] | None = None,
+        set_params: dict[str, float] | None = None,
     ) -> None:
         if rate_hz < 20:
             raise ValueError(f"LOCAL_POSITION_NED rate must be >= 20 Hz, got {rate_hz}")
@@ -106,6 +109,8 @@ class MavlinkVehicle(MavlinkLink):
         self._raw_params: dict[str, tuple[float, int]] = {}
         self._param_errors: set[str] = set()
         self._param_guessed = False
+        self.set_params = dict(set_params or {})  # REAL32 parameters written at start-up (params_written)
+        self._param_sent: set[str] = set()
         self.autopilot: int | None = None  # MAV_AUTOPILOT of its heartbeat
         self.capabilities: int | None = None
         self._mode_seen: int | None = None
@@ -251,6 +256,11 @@ class MavlinkVehicle(MavlinkLink):
     def has_position(self) -> bool:
         """Whether a LOCAL_POSITION_NED has ever arrived."""
         return self._lpn_seq > 0
+
+    @property
+    def params_written(self) -> bool:
+        """Every ``set_params`` value echoed back by the autopilot (to REAL32 precision)."""
+        return all(same_param(self.params.get(n), v) for n, v in self.set_params.items())
 
     def is_px4(self) -> bool:
         """PX4 modes: the heartbeat says MAV_AUTOPILOT_PX4, or GENERIC (a MAVSDK-based autopilot)."""

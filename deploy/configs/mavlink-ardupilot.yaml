@@ -30,3 +30,4 @@ vehicle:
   rate_hz: 50.0           # LOCAL_POSITION_NED asked for by the agent
   prestream_s: 1.0        # setpoints streamed before OFFBOARD (PX4 rejects it without a recent one)
   origins: null           # LOCAL_NED origins in world ENU; null: each UAV's start xy on the ground
+  guid_timeout_s: 0.5     # GUID_TIMEOUT written before take-off: a dead agent's last velocity target is flown 0.5 s, not 3 s

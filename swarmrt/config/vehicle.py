@@ -38,6 +38,14 @@ class VehicleSection(BaseModel):
     rate_hz: float = Field(50.0, ge=20.0, le=200.0, description="LOCAL_POSITION_NED rate asked for [Hz]")
     prestream_s: float = Field(1.0, ge=0.0, le=5.0, description="setpoints streamed before OFFBOARD [s]")
     heartbeat_timeout_s: float = Field(2.0, gt=0.0, le=10.0)
+    guid_timeout_s: float | None = Field(
+        None,
+        ge=0.1,
+        le=5.0,
+        description="ArduPilot: the GUID_TIMEOUT [s] the agent writes before take-off (how long the autopilot "
+        "flies a dead companion's last velocity / acceleration target; ArduCopter's default 3 s let UAV 2 run "
+        "1.94 m on, docs/MAVLINK.md); None: leave the autopilot's",
+    )
     tick_s: float = Field(0.01, gt=0.0, le=0.05, description="the simulated autopilots' tick [s]")
     origins: list[tuple[float, float, float]] | None = None
     signing_key_file: str | None = Field(

@@ -16,7 +16,12 @@ from agents.mavlink_vehicle import MavlinkVehicle
 from bus_schemas import Header, SimClock
 from sim.mavlink.fleet import Fleet
 from swarmrt.evaluation.faults import GROUPS
-from swarmrt.evaluation.faults.mavlink import agent_killed_row, sim_frozen_row, sim_killed_row
+from swarmrt.evaluation.faults.mavlink import (
+    agent_killed_ardupilot_row,
+    agent_killed_row,
+    sim_frozen_row,
+    sim_killed_row,
+)
 from swarmrt.run.launch import free_ports
 
 pytestmark = pytest.mark.integration
@@ -33,6 +38,18 @@ def test_agent_killed_over_mavlink_autopilot_holds(tmp_path):
     assert m["failsafes_uav2"] == 1 and m["failsafes_others"] == 0
     assert m["worst_drift_m"] <= 0.5 and m["drift_ticks_m"] <= 0.5 and m["failsafe_time_s"] > 2.0
     assert m["min_separation_m"] >= m["d_min_m"]
+
+
+def test_agent_killed_over_ardupilot_times_out_once_and_holds(tmp_path):
+    """GUIDED has no companion-loss failsafe: the agents wrote GUID_TIMEOUT = 0.5 s (the deploy config) before
+    take-off, so UAV 2 flies its last velocity target 0.5 s, stops and returns to its last position target."""
+    row = agent_killed_ardupilot_row(True, tmp_path)
+    m = row.measured
+    assert row.passed, row.to_json()
+    assert m["guid_timeout_s"] == 0.5 and m["guided_timeouts_uav2"] == 1 and m["guided_timeouts_others"] == 0
+    assert m["hold_m"] <= 0.5 and m["excursion_m"] < 1.6, m  # 3 s (ArduCopter's default) ran on 1.94-2.14 m
+    log = (tmp_path / "mavlink-ardupilot-agent-killed" / "logs" / "sim.log").read_text()
+    assert all(f"uav{i}: param GUID_TIMEOUT = 0.5" in log for i in range(3)), log[-2000:]
 
 
 def test_sim_killed_over_mavlink_agents_report_and_stop(tmp_path):

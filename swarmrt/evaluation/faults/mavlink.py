@@ -7,6 +7,14 @@ triangle on a circle at 2 m/s, 10 % loss and 50 ms delay on the plan links; real
   0.5 m of where the failsafe engaged: ``worst_drift_m`` from the sim's report (the autopilot's own 100 Hz
   truth) and ``drift_ticks_m`` from ticks.csv (max distance from UAV 2's position one tick after kill +
   ``COM_OF_LOSS_T``); exactly one failsafe, on UAV 2 only; the neighbours keep >= d_min.
+* agent killed (ArduPilot): the same kill with ArduPilot GUIDED autopilots (``deploy/configs/mavlink-ardupilot.yaml``).
+  GUIDED has no companion-loss failsafe: the autopilot keeps the last position target and flies the last
+  velocity and acceleration targets until ``GUID_TIMEOUT`` (ArduCopter's default 3 s; the deploy config has
+  the agents write ``vehicle.guid_timeout_s`` = 0.5 s before take-off), then returns to that position target
+  and stays. Measured from ticks.csv: ``excursion_m``, how far UAV 2 got from where it was at the kill, and
+  ``hold_m``, its distance from there over the run's last 2 s; criterion: exactly one GUIDED timeout, on UAV 2,
+  ``hold_m`` <= 0.5 m, min separation >= d_min (``excursion_m`` is reported: PX4's row runs on as far, ~1.9 m
+  at 2 m/s, flying its last setpoint for COM_OF_LOSS_T).
 * sim killed (PX4): the sim process (the autopilots and the swarm clock) SIGKILLed at sim time 3 s; every
   agent must publish ``AgentStatus.vehicle_lost`` within 1 s (wall time at a bus tap) and send no setpoint
   after it. The setpoints are counted where they go: right after the kill this row binds the dead
@@ -36,9 +44,11 @@ from swarmrt.evaluation.faults.procs import BASE, LiveRun, Tap
 from swarmrt.evaluation.faults.rows import FaultRow, redo_command
 from swarmrt.run.runlog import read_ticks_csv
 
-PX4 = "deploy/configs/mavlink-px4.yaml"
+PX4, ARDUPILOT = "deploy/configs/mavlink-px4.yaml", "deploy/configs/mavlink-ardupilot.yaml"
 _ROOT = Path(__file__).resolve().parents[3]
 KILL_AT_S, HOLD_M, COM_OF_LOSS_T, REPORT_S, FREEZE_S = 3.0, 0.5, 1.0, 1.0, 2.0
+GUID_TIMEOUT_S = 3.0  # the simulated ArduPilot's default GUID_TIMEOUT (ArduCopter's)
+SETTLE_S = 2.0  # the ArduPilot row judges the hold over the run's last seconds
 
 
 def free_udp_base(n: int) -> int:
@@ -61,16 +71,16 @@ def free_udp_base(n: int) -> int:
     raise RuntimeError("no free UDP port range")
 
 
-def mavlink_config(*overrides: str, n: int = 3) -> RunConfig:
-    """The PX4 deploy config with free autopilot ports (remote and bind bases) and the fault rows' limits."""
+def mavlink_config(*overrides: str, n: int = 3, deploy: str = PX4) -> RunConfig:
+    """A MAVLink deploy config (PX4 by default) with free autopilot ports (remote and bind bases) and the fault
+    rows' limits."""
     base = free_udp_base(2 * n)  # one range: the remote and the bind ports never overlap
     ports = [f"vehicle.remote_base={base}", f"vehicle.bind_base={base + n}"]
-    return load_config(_ROOT / PX4, [*BASE, *ports, *overrides])
+    return load_config(_ROOT / deploy, [*BASE, *ports, *overrides])
 
 
-def agent_killed_row(quick: bool, work: Path) -> FaultRow:
-    """UAV 2's agent SIGKILLed at sim time 3 s: its PX4 autopilot holds (offboard-loss failsafe) within 0.5 m."""
-    cfg, out = mavlink_config(f"duration_s={8.0 if quick else 12.0:g}"), work / "mavlink-agent-killed"
+def _kill_agent2(cfg: RunConfig, out: Path) -> float:
+    """Fly ``cfg`` into ``out``, SIGKILL UAV 2's agent at sim time 3 s, let the rest finish; the kill's sim time."""
     with LiveRun(cfg, out) as run:
         tap = Tap(run.launcher, cfg)
         try:
@@ -83,6 +93,13 @@ def agent_killed_row(quick: bool, work: Path) -> FaultRow:
             if c.name in ("sim", "agent0", "agent1"):
                 c.proc.wait(timeout=120)
         run.child("supervisor").proc.wait(timeout=60)
+    return t_kill
+
+
+def agent_killed_row(quick: bool, work: Path) -> FaultRow:
+    """UAV 2's agent SIGKILLed at sim time 3 s: its PX4 autopilot holds (offboard-loss failsafe) within 0.5 m."""
+    cfg, out = mavlink_config(f"duration_s={8.0 if quick else 12.0:g}"), work / "mavlink-agent-killed"
+    t_kill = _kill_agent2(cfg, out)
     m = json.loads((out / "metrics.json").read_text())
     fs = {int(u): v["failsafe"] for u, v in m["sim"]["per_uav"].items()}
     ticks = read_ticks_csv(out / "ticks.csv")
@@ -106,6 +123,42 @@ def agent_killed_row(quick: bool, work: Path) -> FaultRow:
         criterion=f"UAV 2's autopilot enters its offboard-loss failsafe once and holds within {HOLD_M} m; no "
                   "other failsafe; min separation >= d_min",
         measured=measured, passed=bool(ok))  # fmt: skip
+
+
+def agent_killed_ardupilot_row(quick: bool, work: Path, *overrides: str) -> FaultRow:
+    """UAV 2's agent SIGKILLed at sim time 3 s over ArduPilot GUIDED: how far UAV 2 gets (module docstring)."""
+    dur = 10.0 if quick else 14.0  # past the kill + GUID_TIMEOUT (<= 3 s) with time to see it stop
+    cfg = mavlink_config(f"duration_s={dur:g}", *overrides, deploy=ARDUPILOT)
+    out = work / "mavlink-ardupilot-agent-killed"
+    t_kill = _kill_agent2(cfg, out)
+    m = json.loads((out / "metrics.json").read_text())
+    ap = {int(k[3:]): v.get("autopilot", {}) for k, v in m["vehicle"]["per_uav"].items()}
+    timeout = cfg.vehicle.guid_timeout_s or GUID_TIMEOUT_S
+    ticks = read_ticks_csv(out / "ticks.csv")
+    k = np.rint(ticks.t / cfg.nmpc.dt).astype(int)
+    p2 = ticks.pos[k >= round(t_kill / cfg.nmpc.dt), 2]  # UAV 2 from the kill on
+    dist = np.linalg.norm(p2 - p2[0], axis=1) if len(p2) else np.array([np.nan])
+    last = ticks.t[k >= round(t_kill / cfg.nmpc.dt)] > ticks.t[-1] - SETTLE_S
+    measured = {"t_kill_s": t_kill, "guid_timeout_s": timeout, "excursion_m": float(dist.max()),
+                "hold_m": float(dist[last].max()) if last.any() else None,
+                "guided_timeouts_uav2": ap.get(2, {}).get("guided_timeouts"),
+                "guided_timeouts_others": sum(ap.get(u, {}).get("guided_timeouts", 0) for u in (0, 1)),
+                "failsafes": sum(v.get("failsafes", 0) for v in ap.values()),
+                "min_separation_m": m["min_separation_m"], "d_min_m": cfg.nmpc.d_min}  # fmt: skip
+    ok = (
+        measured["hold_m"] is not None
+        and measured["hold_m"] <= HOLD_M
+        and measured["guided_timeouts_uav2"] == 1
+        and measured["guided_timeouts_others"] == 0
+        and m["min_separation_m"] >= cfg.nmpc.d_min
+    )
+    return FaultRow(
+        fault="agent killed over MAVLink (ArduPilot GUIDED)", command=redo_command("mavlink", quick),
+        criterion=f"UAV 2's autopilot times its targets out once and holds within {HOLD_M} m of where UAV 2 was at "
+                  f"the kill (the last {SETTLE_S:g} s); no other UAV times out; min separation >= d_min",
+        measured=measured, passed=bool(ok),
+        note=f"excursion_m: how far UAV 2 ran on first, flying the last velocity target for GUID_TIMEOUT "
+             f"({timeout:g} s here; vehicle.guid_timeout_s) and stopping from cruise speed")  # fmt: skip
 
 
 def _listen(ports: list[int]) -> list[socket.socket]:
@@ -223,4 +276,5 @@ def sim_frozen_row(quick: bool, work: Path) -> FaultRow:
 
 
 def mavlink_rows(quick: bool, work: Path) -> list[FaultRow]:
-    return [agent_killed_row(quick, work), sim_killed_row(quick, work), sim_frozen_row(quick, work)]
+    return [agent_killed_row(quick, work), agent_killed_ardupilot_row(quick, work), sim_killed_row(quick, work),
+            sim_frozen_row(quick, work)]  # fmt: skip
