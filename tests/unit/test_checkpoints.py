@@ -20,7 +20,10 @@ import pytest
 PKG = Path(__file__).resolve().parents[2] / "swarmrt"
 SHIPPED = sorted(PKG.glob("predictor/checkpoints/**/*.pt")) + sorted(PKG.glob("residual/checkpoints/*.pt"))
 EXPECTED_FILE = Path(__file__).parent / "data" / "checkpoint_outputs.json"
-RTOL = 1e-6
+RTOL = 1e-5
+"""Relative to each output's largest magnitude. float32 kernels differ between CPUs: on an AMD EPYC the
+cvae-hotel forward pass came out 7.9e-6 (relative to its largest value) off the stored one, past the earlier
+1e-6; a changed weight, normaliser or input path moves them by far more."""
 
 
 def rel(path: Path) -> str:
@@ -78,7 +81,7 @@ def test_shipped_forward_pass_matches_stored(path):
     for key, value in want.items():
         value = np.asarray(value)
         np.testing.assert_allclose(
-            got[key], value, rtol=RTOL, atol=RTOL * np.abs(value).max(), err_msg=f"{rel(path)} {key}"
+            got[key], value, rtol=0.0, atol=RTOL * np.abs(value).max(), err_msg=f"{rel(path)} {key}"
         )
 
 
