@@ -10,7 +10,11 @@ skipped MAVLink states). A tick while the autopilot is silent (no LOCAL_POSITION
 commanding, as with the bus sim.
 
 Start-up (:func:`for_run`). The autopilots boot on the ground, disarmed, and the scenario starts in the air,
-so before the agent declares itself ready its vehicle flies to the scenario's start position ``x0``:
+so before the agent declares itself ready its vehicle flies to the scenario's start position ``x0``.
+An agent that starts while its vehicle is already flying (a restarted agent: the autopilot holds in its
+offboard-loss failsafe, or flies GUIDED's last target) never flies to ``x0``, which may lie across the
+formation: it streams its vehicle's current position, takes OFFBOARD / GUIDED back and rejoins from there.
+From the ground:
 PX4: setpoints at ``x0`` streamed (``vehicle.prestream_s``) -> OFFBOARD -> arm -> fly there; ArduPilot: GUIDED ->
 arm -> ``NAV_TAKEOFF`` to x0's height -> setpoints at ``x0``. Until the agent's first own setpoint a keep-alive
 thread streams the ``x0`` setpoint at 20 Hz (otherwise PX4 leaves OFFBOARD after COM_OF_LOSS_T while the
@@ -138,6 +142,9 @@ class TickedVehicle:
         until(lambda: mv.has_position, "LOCAL_POSITION_NED")
         until(lambda: mv.has_origin, "HOME_POSITION (vehicle.geo_origin)")
         until(lambda: mv.params_written, f"writing {', '.join(mv.set_params)}")
+        if mv.in_air:
+            self._take_over(until)
+            return
         if mv.is_px4():
             self._keepalive.start()
             until(lambda: mv.request_mode("offboard"), "OFFBOARD")
@@ -166,6 +173,20 @@ class TickedVehicle:
         log.info(
             "sys%d: at the start position, %s mode, armed", mv.sysid, "OFFBOARD" if mv.is_px4() else "GUIDED"
         )
+
+    def _take_over(self, until) -> None:
+        """The vehicle is already flying: hold it where it is and take the offboard mode back (a restart)."""
+        mv = self.mv
+        here = mv.state(timeout_s=1.0)
+        if here is None:
+            raise TimeoutError(f"sys{mv.sysid}: no position of the flying vehicle")
+        log.warning("sys%d: the vehicle is already flying (armed, in the air at %s m): holding it there and "
+                    "taking over, not flying to the start", mv.sysid, np.round(here.pos, 2).tolist())  # fmt: skip
+        sp = _hold_setpoint(here.pos)
+        self._keepalive = threading.Thread(target=self._stream, args=(sp,), name="mav-keepalive", daemon=True)
+        self._keepalive.start()
+        until(lambda: mv.request_mode("offboard"), "OFFBOARD" if mv.is_px4() else "GUIDED")
+        log.info("sys%d: took over in the air, %s mode", mv.sysid, "OFFBOARD" if mv.is_px4() else "GUIDED")
 
     def _stream(self, sp: Setpoint) -> None:
         while not self._agent_sent.wait(KEEPALIVE_S):

@@ -258,6 +258,24 @@ class MavlinkVehicle(MavlinkLink):
         return self._lpn_seq > 0
 
     @property
+    def armed(self) -> bool:
+        """The autopilot's newest heartbeat says armed."""
+        hb = self._newest.get("HEARTBEAT")
+        return hb is not None and bool(hb[1].base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def in_air(self) -> bool:
+        """Armed and flying: EXTENDED_SYS_STATE says in the air (or taking off / landing), or, without it,
+        armed more than 0.5 m above the LOCAL_NED origin."""
+        if not self.armed:
+            return False
+        ext = self._newest.get("EXTENDED_SYS_STATE")
+        if ext is not None:
+            return ext[1].landed_state != mav.MAV_LANDED_STATE_ON_GROUND
+        s = self._newest.get("LOCAL_POSITION_NED")
+        return s is not None and -float(s[1].z) > 0.5
+
+    @property
     def params_written(self) -> bool:
         """Every ``set_params`` value echoed back by the autopilot (to REAL32 precision)."""
         return all(same_param(self.params.get(n), v) for n, v in self.set_params.items())

@@ -18,7 +18,7 @@ from sim.mavlink.fleet import Fleet
 from swarmrt.evaluation.faults import GROUPS
 from swarmrt.evaluation.faults.mavlink import (
     agent_killed_ardupilot_row,
-    agent_killed_row,
+    agent_restarted_row,
     sim_frozen_row,
     sim_killed_row,
 )
@@ -31,13 +31,17 @@ def test_mavlink_group_is_registered():
     assert "mavlink" in GROUPS
 
 
-def test_agent_killed_over_mavlink_autopilot_holds(tmp_path):
-    row = agent_killed_row(True, tmp_path)
+def test_agent_restarted_over_mavlink_takes_over_in_the_air_and_rejoins(tmp_path):
+    """The kill and the hold (the agent-killed row's, also in test_mavlink_run.py) and then the restart: the new
+    agent must not fly its vehicle to the start position (across the formation), it takes over where it holds."""
+    row = agent_restarted_row(True, tmp_path)
     m = row.measured
     assert row.passed, row.to_json()
-    assert m["failsafes_uav2"] == 1 and m["failsafes_others"] == 0
-    assert m["worst_drift_m"] <= 0.5 and m["drift_ticks_m"] <= 0.5 and m["failsafe_time_s"] > 2.0
-    assert m["min_separation_m"] >= m["d_min_m"]
+    assert m["took_over_in_air"] and m["restarts"] == 1 and m["launcher_rc"] == 0
+    assert m["t_failsafe_s"] < m["t_offboard_again_s"] and m["drift_while_held_m"] <= 0.5, m
+    assert m["rejoin_s"] <= 5.0 and m["min_separation_m"] >= m["d_min_m"], m
+    log = (tmp_path / "mavlink-agent-restarted" / "logs" / "agent2.log").read_text()
+    assert "at the start position" not in log and "already flying" in log
 
 
 def test_agent_killed_over_ardupilot_times_out_once_and_holds(tmp_path):

@@ -15,6 +15,14 @@ triangle on a circle at 2 m/s, 10 % loss and 50 ms delay on the plan links; real
   ``hold_m``, its distance from there over the run's last 2 s; criterion: exactly one GUIDED timeout, on UAV 2,
   ``hold_m`` <= 0.5 m, min separation >= d_min (``excursion_m`` is reported: PX4's row runs on as far, ~1.9 m
   at 2 m/s, flying its last setpoint for COM_OF_LOSS_T).
+* agent restarted (PX4): UAV 2's agent SIGKILLed at sim time 3 s and restarted by the launcher
+  (``launch.restart: on-failure``, 0.5 s). Its autopilot holds in the offboard-loss failsafe meanwhile; the new
+  agent finds the vehicle in the air, streams its current position, takes OFFBOARD back (never flying to the
+  start position) and rejoins. Criterion: the new agent took over in the air (its log); UAV 2 within 0.5 m of
+  where its autopilot's failsafe engaged until the new agent's OFFBOARD (both times from the sim's log;
+  ``drift_while_held_m`` over ticks.csv);
+  the formation error (RMS over pairs) <= 0.10 m from at most 5 s after the restart on (the bus restart row's
+  criterion); min separation >= d_min over the run; the launcher exits 0.
 * sim killed (PX4): the sim process (the autopilots and the swarm clock) SIGKILLed at sim time 3 s; every
   agent must publish ``AgentStatus.vehicle_lost`` within 1 s (wall time at a bus tap) and send no setpoint
   after it. The setpoints are counted where they go: right after the kill this row binds the dead
@@ -31,6 +39,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import socket
 import time
@@ -40,14 +49,16 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from swarmrt.config import RunConfig, load_config
-from swarmrt.evaluation.faults.procs import BASE, LiveRun, Tap
+from swarmrt.evaluation.faults.procs import BASE, LiveRun, Tap, wait_for
 from swarmrt.evaluation.faults.rows import FaultRow, redo_command
+from swarmrt.metrics import formation_errors
 from swarmrt.run.runlog import read_ticks_csv
 
 PX4, ARDUPILOT = "deploy/configs/mavlink-px4.yaml", "deploy/configs/mavlink-ardupilot.yaml"
 _ROOT = Path(__file__).resolve().parents[3]
 KILL_AT_S, HOLD_M, COM_OF_LOSS_T, REPORT_S, FREEZE_S = 3.0, 0.5, 1.0, 1.0, 2.0
 GUID_TIMEOUT_S = 3.0  # the simulated ArduPilot's default GUID_TIMEOUT (ArduCopter's)
+REJOIN_M, REJOIN_S = 0.10, 5.0  # the bus restart row's criterion (swarmrt/evaluation/faults/kills.py)
 SETTLE_S = 2.0  # the ArduPilot row judges the hold over the run's last seconds
 
 
@@ -159,6 +170,65 @@ def agent_killed_ardupilot_row(quick: bool, work: Path, *overrides: str) -> Faul
         measured=measured, passed=bool(ok),
         note=f"excursion_m: how far UAV 2 ran on first, flying the last velocity target for GUID_TIMEOUT "
              f"({timeout:g} s here; vehicle.guid_timeout_s) and stopping from cruise speed")  # fmt: skip
+
+
+def _hold_window(sim_log: str, uav: int) -> tuple[float | None, float | None]:
+    """Sim times [s] of UAV ``uav``'s offboard-loss failsafe and of its next OFFBOARD entry, from the sim's log."""
+    fs = re.search(rf"t=([\d.]+) \S+ +sim\.mavlink\.autopilot sim: uav{uav}: offboard lost", sim_log)
+    if fs is None:
+        return None, None
+    back = re.search(rf"t=([\d.]+) \S+ +sim\.mavlink\.autopilot sim: uav{uav}: mode \S+ -> OFFBOARD",
+                     sim_log[fs.end():])  # fmt: skip
+    return float(fs[1]), (float(back[1]) if back else None)
+
+
+def agent_restarted_row(quick: bool, work: Path) -> FaultRow:
+    """UAV 2's agent SIGKILLed at sim time 3 s and restarted over PX4: takes over in the air, rejoins."""
+    sets = ["duration_s=18", "launch.restart=on-failure", "launch.restart_delay_s=0.5"]
+    cfg, out = mavlink_config(*sets), work / "mavlink-agent-restarted"
+    with LiveRun(cfg, out, managed=True) as run:
+        tap = Tap(run.launcher, cfg)
+        try:
+            tap.wait_sim_time(KILL_AT_S, 120)
+            agent = run.child("agent2")
+            t_kill = tap.poll()
+            agent.proc.kill()
+            wait_for(lambda: (tap.poll(), agent.restarts)[1] >= 1, 30, "the restart")
+            t_restart = tap.poll()
+            rc = run.join(180)
+        finally:
+            tap.close()
+    m = json.loads((out / "metrics.json").read_text())
+    log2 = (out / "logs" / "agent2.log").read_text(errors="replace")
+    took_over = "took over in the air" in log2
+    ticks = read_ticks_csv(out / "ticks.csv")
+    d_ref = cfg.build_scenario().reference.d_ref()
+    err = np.sqrt(np.mean(formation_errors(ticks.pos, None, d_ref) ** 2, axis=1))
+    bad = np.nonzero((ticks.t >= t_restart) & (err > REJOIN_M))[0]
+    t_ok = t_restart if not len(bad) else (float(ticks.t[bad[-1] + 1]) if bad[-1] + 1 < len(err) else None)
+    t_fs, t_back = _hold_window((out / "logs" / "sim.log").read_text(errors="replace"), 2)
+    held = ticks.pos[(ticks.t > (t_fs or np.inf)) & (ticks.t <= (t_back or np.inf)), 2]
+    drift = float(np.linalg.norm(held - held[0], axis=1).max()) if len(held) else None
+    measured = {"t_kill_s": t_kill, "t_restart_s": t_restart, "t_failsafe_s": t_fs, "t_offboard_again_s": t_back,
+                "took_over_in_air": took_over,
+                "drift_while_held_m": drift, "rejoin_s": None if t_ok is None else t_ok - t_restart,
+                "min_separation_m": m["min_separation_m"], "d_min_m": cfg.nmpc.d_min, "launcher_rc": rc,
+                "restarts": agent.restarts}  # fmt: skip
+    ok = (
+        took_over
+        and drift is not None
+        and drift <= HOLD_M
+        and measured["rejoin_s"] is not None
+        and measured["rejoin_s"] <= REJOIN_S
+        and m["min_separation_m"] >= cfg.nmpc.d_min
+        and rc == 0
+    )
+    return FaultRow(
+        fault="agent killed and restarted over MAVLink (PX4)", command=redo_command("mavlink", quick),
+        criterion=f"the autopilot holds within {HOLD_M} m until the new agent's OFFBOARD; it takes over in the air "
+                  f"(never flies to the start); formation error <= {REJOIN_M} m within {REJOIN_S:g} s of the "
+                  "restart; min separation >= d_min; exit 0",
+        measured=measured, passed=bool(ok))  # fmt: skip
 
 
 def _listen(ports: list[int]) -> list[socket.socket]:
@@ -276,5 +346,5 @@ def sim_frozen_row(quick: bool, work: Path) -> FaultRow:
 
 
 def mavlink_rows(quick: bool, work: Path) -> list[FaultRow]:
-    return [agent_killed_row(quick, work), agent_killed_ardupilot_row(quick, work), sim_killed_row(quick, work),
-            sim_frozen_row(quick, work)]  # fmt: skip
+    return [agent_killed_row(quick, work), agent_killed_ardupilot_row(quick, work), agent_restarted_row(quick, work),
+            sim_killed_row(quick, work), sim_frozen_row(quick, work)]  # fmt: skip
