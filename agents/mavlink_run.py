@@ -202,6 +202,7 @@ def for_run(bus: Bus, cfg: RunConfig, uav: int, url: str | None = None, home=Non
     sc = cfg.build_scenario()
     x0 = np.asarray(sc.x0(), dtype=float)
     home = v.homes(x0)[uav] if home is None else np.asarray(home, dtype=float)
+    guided_timeout = v.flavour == "ardupilot" and v.guid_timeout_s is not None
     mv = MavlinkVehicle(
         url or v.url_for(uav),
         v.sysid_base + uav,
@@ -211,9 +212,7 @@ def for_run(bus: Bus, cfg: RunConfig, uav: int, url: str | None = None, home=Non
         heartbeat_timeout_s=v.heartbeat_timeout_s,
         geo_origin=v.geo_origin,
         signing_key=read_key(v.key_file(uav)) if v.signing_key_file else None,
-        set_params={"GUID_TIMEOUT": v.guid_timeout_s}
-        if v.flavour == "ardupilot" and v.guid_timeout_s is not None
-        else None,
+        set_params={**v.params, **({"GUID_TIMEOUT": v.guid_timeout_s} if guided_timeout else {})},
     )
     tv = TickedVehicle(mv, bus, cfg.swarm)
     try:

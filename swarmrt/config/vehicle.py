@@ -38,6 +38,11 @@ class VehicleSection(BaseModel):
     rate_hz: float = Field(50.0, ge=20.0, le=200.0, description="LOCAL_POSITION_NED rate asked for [Hz]")
     prestream_s: float = Field(1.0, ge=0.0, le=5.0, description="setpoints streamed before OFFBOARD [s]")
     heartbeat_timeout_s: float = Field(2.0, gt=0.0, le=10.0)
+    params: dict[str, float] = Field(
+        {},
+        description="REAL32 autopilot parameters every agent writes before take-off, re-sent until echoed "
+        "(e.g. {MPC_XY_VEL_I_ACC: 0.0}); a name the autopilot does not have stops the take-off with a timeout",
+    )
     guid_timeout_s: float | None = Field(
         None,
         ge=0.1,
