@@ -31,6 +31,7 @@ from swarmrt.evaluation.faults.procs import (
     LiveRun,
     Tap,
     config,
+    kill_agent,
     kill_all,
     listen_ports,
     run_pids,
@@ -65,13 +66,7 @@ def agent_killed_row(clock: str, restart: bool, quick: bool, work: Path) -> Faul
     with LiveRun(cfg, out, managed=restart) as run:
         tap = Tap(run.launcher, cfg)
         try:
-            tap.wait_sim_time(KILL_AT_S, 120)
-            agent = run.child("agent2")
-            t_kill = tap.poll()
-            agent.proc.kill()
-            if restart:
-                wait_for(lambda: (tap.poll(), agent.restarts)[1] >= 1, 30, "the restart")
-                t_restart = tap.poll()
+            t_kill, t_restart = kill_agent(run, tap, "agent2", KILL_AT_S, restart)
             rc = run.join(180)
         finally:
             tap.close()

@@ -49,7 +49,7 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
 from swarmrt.config import RunConfig, load_config
-from swarmrt.evaluation.faults.procs import BASE, LiveRun, Tap, wait_for
+from swarmrt.evaluation.faults.procs import BASE, LiveRun, Tap, kill_agent
 from swarmrt.evaluation.faults.rows import FaultRow, redo_command
 from swarmrt.metrics import formation_errors
 from swarmrt.run.runlog import read_ticks_csv
@@ -95,9 +95,7 @@ def _kill_agent2(cfg: RunConfig, out: Path) -> float:
     with LiveRun(cfg, out) as run:
         tap = Tap(run.launcher, cfg)
         try:
-            tap.wait_sim_time(KILL_AT_S, 120)
-            t_kill = tap.poll()
-            run.child("agent2").proc.kill()
+            t_kill, _ = kill_agent(run, tap, "agent2", KILL_AT_S, False)
         finally:
             tap.close()
         for c in run.launcher.children:
@@ -189,12 +187,7 @@ def agent_restarted_row(quick: bool, work: Path) -> FaultRow:
     with LiveRun(cfg, out, managed=True) as run:
         tap = Tap(run.launcher, cfg)
         try:
-            tap.wait_sim_time(KILL_AT_S, 120)
-            agent = run.child("agent2")
-            t_kill = tap.poll()
-            agent.proc.kill()
-            wait_for(lambda: (tap.poll(), agent.restarts)[1] >= 1, 30, "the restart")
-            t_restart = tap.poll()
+            t_kill, t_restart = kill_agent(run, tap, "agent2", KILL_AT_S, True)
             rc = run.join(180)
         finally:
             tap.close()
@@ -213,7 +206,7 @@ def agent_restarted_row(quick: bool, work: Path) -> FaultRow:
                 "took_over_in_air": took_over,
                 "drift_while_held_m": drift, "rejoin_s": None if t_ok is None else t_ok - t_restart,
                 "min_separation_m": m["min_separation_m"], "d_min_m": cfg.nmpc.d_min, "launcher_rc": rc,
-                "restarts": agent.restarts}  # fmt: skip
+                "restarts": run.child("agent2").restarts}  # fmt: skip
     ok = (
         took_over
         and drift is not None

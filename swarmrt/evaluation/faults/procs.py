@@ -140,6 +140,19 @@ class LiveRun:
             self._thread.join(10)
 
 
+def kill_agent(run: LiveRun, tap, name: str, at_s: float, restart: bool) -> tuple[float, float | None]:
+    """SIGKILL agent ``name`` of ``run`` at sim time ``at_s`` (a bus ``tap``); with ``restart`` wait for the
+    launcher to start it again. Returns the sim times [s] of the kill and of the restart (None without)."""
+    tap.wait_sim_time(at_s, 120)
+    agent = run.child(name)
+    t_kill = tap.poll()
+    agent.proc.kill()
+    if not restart:
+        return t_kill, None
+    wait_for(lambda: (tap.poll(), agent.restarts)[1] >= 1, 30, "the restart")
+    return t_kill, tap.poll()
+
+
 class Tap:
     """A bus peer on a running launcher: newest sim time, agents' vehicle-lost statuses, commands seen."""
 
