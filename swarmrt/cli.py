@@ -33,6 +33,7 @@ BENCHES = {
         "swarmrt.bench.mavlink",
         "setpoint/telemetry latency over MAVLink to the simulated autopilot; agent CPU per tick vs the bus",
     ),
+    "live": ("swarmrt.bench.live", "deadline misses of realtime 3-UAV runs with and without the live view"),
 }
 
 
