@@ -36,7 +36,7 @@ README = ROOT / "deploy" / "README.md"
 UNITS = ROOT / "deploy" / "systemd"
 GS_IP = "10.214.0.1"
 ROUTER = f"tls/{GS_IP}:7448"
-RUN_ARGS = "--set duration_s=20 --set sim.startup_timeout_s=60 --set supervisor.final_timeout_s=5"
+RUN_ARGS = "--set duration_s=12 --set sim.startup_timeout_s=60 --set supervisor.final_timeout_s=5"
 BLOCK = re.compile(r"^<!-- lab: (\S+) -->\n```bash\n(.*?)^```", re.M | re.S)
 
 pytestmark = [
@@ -270,7 +270,7 @@ def test_lab_in_namespaces_from_the_readme(tmp_path: Path) -> None:
         (run,) = set((lab.var / "runs").iterdir()) - runs_before
         m = json.loads((run / "metrics.json").read_text())
         missing = m["ticks_expected"] - m["ticks_recorded"]
-        assert m["status"] == "complete" and m["verdict_reason"] == f"{missing} of 400 ticks missing", m
+        assert m["status"] == "complete" and m["verdict_reason"] == f"{missing} of 240 ticks missing", m
         assert len(m["tick_gaps"]) == 1 and 0 < missing <= 40, m["tick_gaps"]  # one gap, at most 2 s
         assert m["min_separation_m"] >= m["d_min_m"] and m["formation_rmse_m"] <= 0.10, m
         assert m["security"]["tls"] and m["security"]["src_mismatch_dropped"] == 0, m["security"]

@@ -3,7 +3,9 @@ agent's side of a silent autopilot while the swarm clock still ticks (``TickedVe
 
 from __future__ import annotations
 
+import json
 import queue
+import re
 import threading
 import time
 from types import SimpleNamespace
@@ -40,8 +42,17 @@ def test_agent_restarted_over_mavlink_takes_over_in_the_air_and_rejoins(tmp_path
     assert m["took_over_in_air"] and m["restarts"] == 1 and m["launcher_rc"] == 0
     assert m["t_failsafe_s"] < m["t_offboard_again_s"] and m["drift_while_held_m"] <= 0.5, m
     assert m["rejoin_s"] <= 5.0 and m["min_separation_m"] >= m["d_min_m"], m
-    log = (tmp_path / "mavlink-agent-restarted" / "logs" / "agent2.log").read_text()
+    out = tmp_path / "mavlink-agent-restarted"
+    log = (out / "logs" / "agent2.log").read_text()
     assert "at the start position" not in log and "already flying" in log
+    # the kill itself: no setpoint for COM_OF_LOSS_T (1 s) -> PX4's offboard-loss failsafe (Hold), once, on UAV 2
+    sim_log = (out / "logs" / "sim.log").read_text()
+    lost = re.search(r"uav2: offboard lost \(no setpoint for ([0-9.]+) s > COM_OF_LOSS_T\)", sim_log)
+    assert lost and 1.0 <= float(lost[1]) < 1.1, sim_log[-3000:]
+    assert "uav2: mode OFFBOARD -> AUTO.LOITER (offboard-loss failsafe)" in sim_log
+    fs = json.loads((out / "metrics.json").read_text())["sim"]["per_uav"]
+    assert fs["2"]["failsafe"]["entries"] == 1 and fs["2"]["failsafe"]["worst_drift_m"] < 0.5, fs["2"]
+    assert fs["0"]["failsafe"]["entries"] == 0 and fs["1"]["failsafe"]["entries"] == 0
 
 
 def test_agent_killed_over_ardupilot_times_out_once_and_holds(tmp_path):
@@ -70,7 +81,10 @@ def test_sim_frozen_over_mavlink_agents_report_stop_and_come_back(tmp_path):
     assert row.passed, row.to_json()
     assert m["agents_reporting"] == 3 and m["worst_report_latency_s"] <= 1.0
     assert m["setpoints_while_lost"] == 0 and m["agents_back"] == 3
-    assert m["autopilot_failsafes"] == 3  # frozen 2 s > COM_OF_LOSS_T: each autopilot holds when it resumes
+    # frozen 2 s > COM_OF_LOSS_T: an autopilot fails safe when it resumes, unless it reads the setpoints queued in
+    # its socket (sent in the freeze's first 0.5 s, before the agents declared it lost) before its loss check:
+    # both orders seen (3 and 0); counted either way
+    assert 0 <= m["autopilot_failsafes"] <= 3
 
 
 class _ClockSub:

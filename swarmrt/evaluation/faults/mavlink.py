@@ -136,7 +136,7 @@ def agent_killed_row(quick: bool, work: Path) -> FaultRow:
 
 def agent_killed_ardupilot_row(quick: bool, work: Path, *overrides: str) -> FaultRow:
     """UAV 2's agent SIGKILLed at sim time 3 s over ArduPilot GUIDED: how far UAV 2 gets (module docstring)."""
-    dur = 10.0 if quick else 14.0  # past the kill + GUID_TIMEOUT (<= 3 s) with time to see it stop
+    dur = 8.0 if quick else 14.0  # past the kill + GUID_TIMEOUT (0.5 s; 3 s by default) with time to see it stop
     cfg = mavlink_config(f"duration_s={dur:g}", *overrides, deploy=ARDUPILOT)
     out = work / "mavlink-ardupilot-agent-killed"
     t_kill = _kill_agent2(cfg, out)
@@ -182,7 +182,8 @@ def _hold_window(sim_log: str, uav: int) -> tuple[float | None, float | None]:
 
 def agent_restarted_row(quick: bool, work: Path) -> FaultRow:
     """UAV 2's agent SIGKILLed at sim time 3 s and restarted over PX4: takes over in the air, rejoins."""
-    sets = ["duration_s=18", "launch.restart=on-failure", "launch.restart_delay_s=0.5"]
+    dur = 13.0 if quick else 18.0  # the restart at ~3.6 s, the take-over ~2 s later, 5 s to rejoin
+    sets = [f"duration_s={dur:g}", "launch.restart=on-failure", "launch.restart_delay_s=0.5"]
     cfg, out = mavlink_config(*sets), work / "mavlink-agent-restarted"
     with LiveRun(cfg, out, managed=True) as run:
         tap = Tap(run.launcher, cfg)
