@@ -37,3 +37,17 @@ def test_every_group_of_the_issue_is_there():
             "agent-killed-realtime-restart", "agent-killed-lockstep-restart", "sim-killed",
             "supervisor-killed", "launcher-killed", "fuzz", "absurd-command", "router-outage", "netdrop-40"}  # fmt: skip
     assert want <= set(GROUPS)
+
+
+def test_autopilot_counts_are_read_from_the_sims_last_line():
+    from swarmrt.evaluation.faults.mavlink_links import autopilot_counts
+
+    log = (
+        "12:00:00.000 t=1.00 INFO  sim.mavlink.server sim: something else\n"
+        "12:00:09.000 t=8.00 INFO  sim.mavlink.server sim: done at tick 160: uav0 {'setpoints': 425, "
+        "'failsafes': 0, 'mode_changes': 1}; uav1 {'setpoints': 377, 'failsafes': 1, 'mode_changes': 3}\n"
+    )
+    got = autopilot_counts(log)
+    assert got == {0: {"setpoints": 425, "failsafes": 0, "mode_changes": 1},
+                   1: {"setpoints": 377, "failsafes": 1, "mode_changes": 3}}  # fmt: skip
+    assert autopilot_counts("no end line") == {}

@@ -136,7 +136,9 @@ def agent_killed_row(quick: bool, work: Path) -> FaultRow:
 
 def agent_killed_ardupilot_row(quick: bool, work: Path, *overrides: str) -> FaultRow:
     """UAV 2's agent SIGKILLed at sim time 3 s over ArduPilot GUIDED: how far UAV 2 gets (module docstring)."""
-    dur = 8.0 if quick else 14.0  # past the kill + GUID_TIMEOUT (0.5 s; 3 s by default) with time to see it stop
+    dur = (
+        8.0 if quick else 14.0
+    )  # past the kill + GUID_TIMEOUT (0.5 s; 3 s by default) with time to see it stop
     cfg = mavlink_config(f"duration_s={dur:g}", *overrides, deploy=ARDUPILOT)
     out = work / "mavlink-ardupilot-agent-killed"
     t_kill = _kill_agent2(cfg, out)
