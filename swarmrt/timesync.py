@@ -178,20 +178,28 @@ def clock_section(statuses: dict, warned: set[int], warn_ms: float = WARN_MS) ->
 
 def correct_link_latency(links: dict, statuses: dict) -> dict:
     """Put ``metrics.json``'s ``links[*].real_latency_ms`` (raw: the receiver's clock minus the sender's) on one
-    clock: + offset(dst) - offset(src), each agent's newest ``clock_offset_ms`` (supervisor minus agent). A
-    link whose two ends have not both measured an offset stays raw (``clock_corrected`` False). Returns
-    ``links``, changed in place."""
+    clock: + offset(dst) - offset(src), each agent's newest ``clock_offset_ms`` (supervisor minus agent), kept
+    beside the raw figures (``raw_median``, ``raw_p99``). The correction is an estimate: ``clock_error_ms``,
+    half the two agents' ping round trips, bounds its error. On one host the raw figures are exact and the
+    correction is that noise alone (measured on the loaded 2-core box: -1.0 ms, within a 1.2 ms bound, turned a
+    0.65 ms raw median into -0.36 ms). A link whose two ends have not both measured an offset stays raw
+    (``clock_corrected`` False). Returns ``links``, changed in place."""
     off = {u: getattr(st, "clock_offset_ms", None) for u, st in statuses.items()}
+    rtt = {u: getattr(st, "clock_rtt_ms", None) for u, st in statuses.items()}
     for name, lk in links.items():
         real = lk.get("real_latency_ms")
         src, dst = (int(x) for x in name.split("->"))
         if not real or real["median"] is None or off.get(src) is None or off.get(dst) is None:
             continue
         corr = off[dst] - off[src]
+        err = None if rtt.get(src) is None or rtt.get(dst) is None else 0.5 * (rtt[src] + rtt[dst])
         real.update(
+            raw_median=real["median"],
+            raw_p99=real["p99"],
             median=real["median"] + corr,
             p99=None if real["p99"] is None else real["p99"] + corr,
             clock_corrected=True,
             clock_correction_ms=corr,
+            clock_error_ms=err,
         )
     return links

@@ -7,7 +7,8 @@ minimum separation counts every tick. Link counters are UAV->UAV plan links as s
 of lockstep included), not the transport latency. ``real_latency_ms`` is the transport's, measured on every
 plan of a run over the bus (the receiver's wall clock when zenoh handed the sample over minus the sender's
 ``header.wall``; with ``clock_corrected`` the supervisor added the two hosts' measured clock offsets,
-``clock_correction_ms``, :func:`swarmrt.timesync.correct_link_latency`); null in the in-process runner.
+``clock_correction_ms`` with its error bound ``clock_error_ms``, and kept ``raw_median`` / ``raw_p99``,
+:func:`swarmrt.timesync.correct_link_latency`); null in the in-process runner.
 ``real_loss_frac`` = ``lost_real`` / ``sent``: what the network and zenoh lost, the emulated drops apart.
 
 ``status``: ``running`` (a checkpoint written during the run), ``complete`` (the sim announced the end)

@@ -31,11 +31,14 @@ def test_faulty_links_formation_holds_and_processes_are_separate(launch):
         assert lk["lost_real"] == 0, name
         assert 0.08 <= lk["dropped_injected"] / lk["received"] <= 0.35, name
         assert lk["latency_ms"]["median"] == pytest.approx(100.0, abs=1e-6)
-        # the transport's own latency, measured on every plan (loopback: well under a millisecond typically,
-        # far below the emulated 100 ms), on one clock: the supervisor corrected by the measured offsets
+        # the transport's own latency, measured on every plan (loopback: about a millisecond, far below the
+        # emulated 100 ms): raw on one host's one clock; the supervisor's correction by the measured offsets is
+        # there and, on one host, within its stated error bound of zero
         real = lk["real_latency_ms"]
-        assert 0.0 < real["median"] < 20.0 and real["median"] <= real["p99"] < 100.0, (name, real)
-        assert real["clock_corrected"] and abs(real["clock_correction_ms"]) < 5.0, (name, real)
+        assert 0.0 < real["raw_median"] < 20.0 and real["raw_median"] <= real["raw_p99"] < 100.0, (name, real)
+        assert (
+            real["clock_corrected"] and abs(real["clock_correction_ms"]) <= real["clock_error_ms"] + 0.05
+        ), real
         assert lk["real_loss_frac"] == 0.0, name
     assert all(not u["torch_loaded"] for u in m["per_uav"].values())  # cv + zero: no torch in agents
     assert m["decode_errors"] == 0 and m["sim_time_s"] == pytest.approx(cfg.duration_s)

@@ -277,7 +277,11 @@ def test_lab_in_namespaces_from_the_readme(tmp_path: Path) -> None:
         assert len(m["host_clocks"]["per_uav"]) == 3 and m["host_clocks"]["worst_abs_offset_ms"] < 5
         for name, lk in m["links"].items():  # the real links over the bridge, on one clock
             real = lk["real_latency_ms"]
-            assert real["clock_corrected"] and 0 < real["median"] < 50, (name, real)
+            assert real["clock_corrected"] and 0 < real["raw_median"] < 50, (
+                name,
+                real,
+            )  # one kernel: one clock
+            assert abs(real["clock_correction_ms"]) <= real["clock_error_ms"] + 0.05, (name, real)
             assert 0 < lk["real_loss_frac"] <= 0.15, (name, lk)  # what the router's restart lost, really
     finally:
         lab.stop()

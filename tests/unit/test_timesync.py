@@ -66,15 +66,16 @@ def test_link_latency_is_put_on_the_supervisor_clock():
     clock it left at 100.005 and arrived at 100.009, so the link took 4 ms = 12 + (-3) - 5."""
 
     class St:
-        def __init__(self, off):
-            self.clock_offset_ms = off
+        def __init__(self, off, rtt=0.4):
+            self.clock_offset_ms, self.clock_rtt_ms = off, rtt
 
     def raw():
         return {"median": 12.0, "p99": 20.0, "clock_corrected": False, "clock_correction_ms": None}
 
     links = {"1->0": {"real_latency_ms": raw()}, "2->0": {"real_latency_ms": raw()}}
     correct_link_latency(links, {0: St(-3.0), 1: St(5.0), 2: St(None)})
-    assert links["1->0"]["real_latency_ms"] == {
-        "median": 4.0, "p99": 12.0, "clock_corrected": True, "clock_correction_ms": -8.0
-    }  # fmt: skip
+    assert links["1->0"]["real_latency_ms"] == pytest.approx({
+        "median": 4.0, "p99": 12.0, "raw_median": 12.0, "raw_p99": 20.0, "clock_corrected": True,
+        "clock_correction_ms": -8.0, "clock_error_ms": 0.4,
+    })  # fmt: skip
     assert links["2->0"]["real_latency_ms"] == raw()  # uav2 measured no offset yet: left raw
