@@ -20,6 +20,18 @@ arm -> ``NAV_TAKEOFF`` to x0's height -> setpoints at ``x0``. Until the agent's 
 thread streams the ``x0`` setpoint at 20 Hz (otherwise PX4 leaves OFFBOARD after COM_OF_LOSS_T while the
 neighbours are still taking off); from then on only the agent streams, so a dead agent trips the
 autopilot's offboard-loss failsafe as it must.
+
+Stall guard. An agent that is alive but gets no tick (its swarm clock late or lost: a lossy plan link, a
+router outage) sends no setpoint, and an autopilot flies the last one it got, velocity and acceleration
+feed-forward included, for ``COM_OF_LOSS_T`` (1 s) before its failsafe: measured over a 40 % lossy zenoh link,
+a last setpoint of a catching-up plan took its UAV from 1.4 to 6.3 m/s and within 0.31 m of a neighbour, and
+PX4 then latched in Hold (1.67 m past its hold point) for the rest of the run. So once the agent has sent
+nothing for :data:`HOLD_AFTER_S` while its autopilot still talks (a position younger than :data:`STALE_S`), the
+vehicle's thread streams a hold setpoint (its position at that moment, zero velocity and acceleration) at
+20 Hz until the agent sends again (logged, counted in ``stall_holds``, the vehicle's largest distance from a
+hold point in ``stall_hold_worst_m``, from its autopilot's LOCAL_POSITION_NED): the autopilot stays in OFFBOARD /
+GUIDED, brakes at once and the agent takes over again where it stopped. A dead agent's thread is dead too, and
+a silent autopilot gets nothing: both fail safe as before.
 """
 
 from __future__ import annotations
@@ -43,6 +55,9 @@ START_TOL_M = 0.2  # the start position is reached within this [m] ...
 START_SPEED = 0.2  # ... at most this fast [m/s]
 KEEPALIVE_S = 0.05
 STALE_S = 0.2  # a MAVLink position older than this [s] is not paired with a new tick
+HOLD_AFTER_S = (
+    0.25  # the agent silent this long [s] while its autopilot talks: the vehicle is held where it is
+)
 
 
 def _hold_setpoint(pos: np.ndarray) -> Setpoint:
@@ -61,6 +76,10 @@ class TickedVehicle:
         self._k = -1
         self._keepalive: threading.Thread | None = None
         self._agent_sent = threading.Event()
+        self._closed = threading.Event()
+        self._last_send = time.monotonic()
+        self.stall_holds = 0  # stall-guard episodes (module docstring)
+        self.stall_hold_worst_m = 0.0  # the vehicle's largest distance from a stall hold's point [m]
         self._sent = 0  # the agent's own setpoints (the keep-alive's are in mv.stats.setpoints only)
         self._sent_t: tuple[float, float] | None = None  # monotonic time of the first and the newest
 
@@ -81,6 +100,7 @@ class TickedVehicle:
         return VehicleState(c.k, c.t, s.pos, s.vel, s.acc, self.mv.health())
 
     def send(self, setpoint: Setpoint) -> None:
+        self._last_send = time.monotonic()
         self._agent_sent.set()
         n = self.mv.stats.setpoints
         self.mv.send(setpoint)
@@ -99,7 +119,8 @@ class TickedVehicle:
         out = {k: float(v) for k, v in st.extra.items() if k != "overwritten"}
         out |= {"setpoints": float(self._sent), "setpoints_total": float(st.setpoints),
                 "setpoint_hz": (self._sent - 1) / (t1 - t0) if t1 > t0 else 0.0,
-                "states": float(st.states), "skipped": float(st.skipped),
+                "states": float(st.states), "skipped": float(st.skipped), "stall_holds": float(self.stall_holds),
+                "stall_hold_worst_m": self.stall_hold_worst_m,
                 "decode_errors": float(st.decode_errors)}  # fmt: skip
         sg = self.mv.conn.mav.signing
         if sg.secret_key is not None:  # MAVLink 2 signing: what the agent refused
@@ -119,6 +140,7 @@ class TickedVehicle:
         return self.mv.link_up()
 
     def close(self) -> None:
+        self._closed.set()
         self._agent_sent.set()
         if self._keepalive is not None:
             self._keepalive.join(1.0)
@@ -189,8 +211,25 @@ class TickedVehicle:
         log.info("sys%d: took over in the air, %s mode", mv.sysid, "OFFBOARD" if mv.is_px4() else "GUIDED")
 
     def _stream(self, sp: Setpoint) -> None:
+        """The start-up keep-alive (``sp`` at 20 Hz until the agent's first setpoint), then the stall guard."""
         while not self._agent_sent.wait(KEEPALIVE_S):
             self.mv.send(sp)
+        mv, hold = self.mv, None
+        while not self._closed.wait(KEEPALIVE_S):
+            quiet, here = time.monotonic() - self._last_send, mv.position()
+            if quiet < HOLD_AFTER_S or mv.position_age() > STALE_S or here is None:
+                if hold is not None and quiet < HOLD_AFTER_S:
+                    log.info("sys%d: the agent commands again: stall hold ended (worst %.2f m from its hold point)",
+                             mv.sysid, self.stall_hold_worst_m)  # fmt: skip
+                    hold = None
+                continue
+            if hold is None:
+                hold = _hold_setpoint(here)
+                self.stall_holds += 1
+                log.warning("sys%d: no setpoint from the agent for %.2f s while the autopilot talks: holding the "
+                            "vehicle at %s m", mv.sysid, quiet, np.round(here, 2).tolist())  # fmt: skip
+            self.stall_hold_worst_m = max(self.stall_hold_worst_m, float(np.linalg.norm(here - hold.pos)))
+            mv.send(hold)
 
 
 def for_run(bus: Bus, cfg: RunConfig, uav: int, url: str | None = None, home=None) -> TickedVehicle:

@@ -252,6 +252,15 @@ class MavlinkVehicle(MavlinkLink):
         lp = self._newest.get("LOCAL_POSITION_NED")
         return math.inf if lp is None else time.monotonic() - lp[0]
 
+    def position(self) -> np.ndarray | None:
+        """The newest position (3,) world ENU [m] without taking it (``state`` still hands it out); None before
+        the first LOCAL_POSITION_NED or before the origin is known."""
+        lp = self._newest.get("LOCAL_POSITION_NED")
+        if lp is None or not self.has_origin:
+            return None
+        m = lp[1]
+        return self.origin + ned_to_enu(np.array([m.x, m.y, m.z]))
+
     @property
     def has_position(self) -> bool:
         """Whether a LOCAL_POSITION_NED has ever arrived."""

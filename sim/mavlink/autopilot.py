@@ -19,7 +19,11 @@ Rules, per flavour (:mod:`sim.mavlink.px4`, :mod:`sim.mavlink.ardupilot`), as th
 * Both: armed on the ground without leaving it for ``COM_DISARM_PRFLT`` / ``DISARM_DELAY`` -> disarm; on the
   ground again after flying for ``COM_DISARM_LAND`` (PX4) / 1 s (ArduPilot) -> disarm; disarmed -> no thrust.
 * ``SET_POSITION_TARGET_LOCAL_NED`` with the force bit (512) or a frame other than ``MAV_FRAME_LOCAL_NED`` is
-  rejected (counted); a field is used when its ``type_mask`` bit is clear and it is finite.
+  rejected (counted); a field is used when its ``type_mask`` bit is clear and it is finite. A setpoint that
+  leaves an axis with nothing finite, or gives x without y (PX4's ``PositionControl::_inputValid``), is flown
+  as a stop (counted in ``setpoints_invalid``): PX4's ``generateFailsafeSetpoint`` "stop and wait" (velocity
+  0), ArduCopter's "input is not valid so stop" (``mode_guided.init``: hold where it is). Before, such a
+  setpoint (e.g. all NaN) was flown open loop at hover thrust, and it still fed the offboard-loss timer.
 """
 
 from __future__ import annotations
@@ -41,6 +45,13 @@ log = logging.getLogger(__name__)
 NAN3 = np.full(3, np.nan)
 FORCE_BIT = 512
 TAKEOFF_REACHED_M = 0.1  # takeoff done within this of its altitude [m]
+
+
+def input_valid(p: np.ndarray, v: np.ndarray, a: np.ndarray) -> bool:
+    """PX4's ``PositionControl::_inputValid``: every axis has a finite position, velocity or acceleration, and
+    x and y come in pairs for each; the NED setpoint's used fields ``p``, ``v``, ``a`` (3,) each, NaN if not."""
+    f = [np.isfinite(x) for x in (p, v, a)]
+    return bool((f[0] | f[1] | f[2]).all() and all(x[0] == x[1] for x in f))
 
 
 class SimAutopilot:
@@ -83,6 +94,7 @@ class SimAutopilot:
                 "setpoints",
                 "setpoints_rejected",
                 "setpoints_ignored",
+                "setpoints_invalid",
                 "mode_changes",
                 "modes_rejected",
                 "failsafes",
@@ -130,8 +142,15 @@ class SimAutopilot:
             return np.where(mask & np.isfinite(arr), arr, np.nan)
 
         pn, vn, an = used(p, 1), used(v, 8), used(a, 64)
-        self.sp_pos = self.home + ned_to_enu(pn)  # NaN stays NaN
-        self.sp_vel, self.sp_acc = ned_to_enu(vn), ned_to_enu(an)
+        if input_valid(pn, vn, an):
+            self.sp_pos = self.home + ned_to_enu(pn)  # NaN stays NaN
+            self.sp_vel, self.sp_acc = ned_to_enu(vn), ned_to_enu(an)
+        else:  # PX4: stop and wait (zero velocity); ArduCopter: "input is not valid so stop" (hold here)
+            self._count_first(
+                "setpoints_invalid", "an axis with nothing finite to fly, or x without y: stopping"
+            )
+            self.sp_pos = NAN3.copy() if self.fl.name == "px4" else self.pos.copy()
+            self.sp_vel, self.sp_acc = np.zeros(3), NAN3.copy()
         if not type_mask & 1024 and math.isfinite(yaw):
             self.sp_yaw = float(yaw)
         self.sp_t = now

@@ -1,7 +1,7 @@
 """One simulated UAV as a MAVLink 2 endpoint on UDP: decodes what peers send, answers, streams telemetry.
 
-Addressing as PX4 SITL's offboard link: the endpoint binds ``127.0.0.1:bind_port`` (0: any free port) and
-sends to ``remote`` (UAV i: ``127.0.0.1:14540 + i`` by default); every address that sends it a datagram is
+Addressing as PX4 SITL's offboard link: the endpoint binds ``127.0.0.1:bind_port`` (0: any free port;
+``bind_host`` instead of loopback when given) and sends to ``remote`` (UAV i: ``127.0.0.1:14540 + i`` by default); every address that sends it a datagram is
 also answered (a ground station on the same socket, a router). It speaks as system ``sysid``, component 1
 (``MAV_COMP_ID_AUTOPILOT1``) and takes messages addressed to that system (or broadcast, 0) from any system:
 a companion computer uses the vehicle's own sysid.
@@ -48,10 +48,11 @@ class Endpoint:
         bind_port: int = 0,
         origin: tuple[float, float, float] = telemetry.DEFAULT_ORIGIN,
         signing_key: bytes | None = None,
+        bind_host: str = "127.0.0.1",
     ) -> None:
         self.ap, self.remote, self.origin = ap, remote, origin
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", bind_port))
+        self.sock.bind((bind_host, bind_port))
         self.sock.setblocking(False)
         self.port = self.sock.getsockname()[1]
         self.mav = mav.MAVLink(None, srcSystem=ap.sysid, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)

@@ -39,7 +39,8 @@ CONTACT_EPS = 1e-3  # [m]
 class Fleet:
     """UAVs at ``homes`` (M, 3) world ENU [m], on the ground, disarmed, of MAVLink flavour ``flavour``.
 
-    ``remotes[i]``: where UAV i sends (default ``127.0.0.1:14540 + i``); ``bind_ports[i]``: its local port
+    ``remotes[i]``: where UAV i sends (default ``127.0.0.1:14540 + i``); ``bind_ports[i]``: its local port on
+    ``bind_host`` (default loopback)
     (default 0, any free one). ``sysids[i]`` default ``i + 1``. ``dt`` the tick [s], ``substeps`` the
     integration substeps, ``disturbances`` a :class:`DisturbanceConfig` or preset name, ``limits`` the
     vehicle limits, ``origin`` the geodetic origin of world ENU.
@@ -62,6 +63,7 @@ class Fleet:
         seed: int = 0,
         origin: tuple[float, float, float] = DEFAULT_ORIGIN,
         signing_keys: list[bytes | None] | None = None,
+        bind_host: str = "127.0.0.1",
     ) -> None:
         homes = np.asarray(homes, dtype=float)
         n = homes.shape[0]
@@ -80,7 +82,7 @@ class Fleet:
         try:
             for i, ap in enumerate(self.autopilots):
                 key = signing_keys[i] if signing_keys else None
-                self.endpoints.append(Endpoint(ap, remotes[i], bind_ports[i], origin, key))
+                self.endpoints.append(Endpoint(ap, remotes[i], bind_ports[i], origin, key, bind_host))
         except OSError:
             self.close()
             raise

@@ -114,7 +114,8 @@ class MavlinkSimServer:
             conf.close()
             token.undeclare()
         finally:
-            fleet.close()
+            fleet.close()  # the autopilots' counters once they took nothing more (what a dying agent sent)
+            log.info("autopilots closed: %s", "; ".join(f"uav{a.uav} {a.counts}" for a in fleet.autopilots))
             log.info("tick overruns: bus loop %d of %d ticks at %g s, autopilots %d at %g s",
                      rate.overruns if rate is not None else 0, cfg.steps, dt, fleet.overruns, fleet.dt)  # fmt: skip
         log.info("shutting down")

@@ -24,14 +24,18 @@ log = logging.getLogger(__name__)
 
 
 def fleet_for(cfg: RunConfig) -> Fleet:
-    """The config's UAVs as MAVLink endpoints (see the module docstring)."""
+    """The config's UAVs as MAVLink endpoints (see the module docstring; ``vehicle.companion_hosts``: UAV i
+    sends to its agent's host instead, from all interfaces)."""
     v = cfg.vehicle
     sc = cfg.build_scenario()
     n = sc.n_uav
+    if v.companion_hosts is not None and len(v.companion_hosts) != n:
+        raise ValueError(f"vehicle.companion_hosts: {len(v.companion_hosts)} hosts for {n} UAVs")
     return Fleet(
         v.homes(sc.x0()),
         v.flavour,
-        remotes=[("127.0.0.1", v.port(i)) for i in range(n)],
+        remotes=[(v.companion_hosts[i] if v.companion_hosts else "127.0.0.1", v.port(i)) for i in range(n)],
+        bind_host="0.0.0.0" if v.companion_hosts else "127.0.0.1",
         bind_ports=[v.bind_base + i if v.bind_base else 0 for i in range(n)],
         sysids=[v.sysid_base + i for i in range(n)],
         mass=cfg.nmpc.mass,

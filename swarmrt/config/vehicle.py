@@ -63,6 +63,11 @@ class VehicleSection(BaseModel):
         description="shared geodetic origin of world ENU (lat, lon [deg], alt [m AMSL]): the agents take "
         "each LOCAL_NED origin from HOME_POSITION instead of origins; the simulated autopilots use it too",
     )
+    companion_hosts: list[str] | None = Field(
+        None,
+        description="simulation only: UAV i's simulated autopilot sends to companion_hosts[i] (its agent's "
+        "address, e.g. in another network namespace) and binds all interfaces; None: 127.0.0.1, loopback only",
+    )
 
     def port(self, uav: int) -> int:
         return self.remote_base + uav

@@ -123,3 +123,28 @@ def test_force_bit_and_other_frames_rejected():
     assert not ap.setpoint(0.0, LOCAL, POS_ONLY | 512, (0, 0, -1), nan3, nan3, 0.0)
     assert not ap.setpoint(0.0, mav.MAV_FRAME_BODY_NED, POS_ONLY, (0, 0, -1), nan3, nan3, 0.0)
     assert ap.counts["setpoints_rejected"] == 2 and ap.sp_t == -math.inf
+
+
+@pytest.mark.parametrize("name", ["px4", "ardupilot"])
+def test_a_setpoint_with_nothing_to_fly_on_an_axis_stops_the_vehicle(name):
+    """PX4's PositionControl::_inputValid (every axis something finite, x and y in pairs) and its failsafe
+    setpoint "stop and wait"; ArduCopter's "input is not valid so stop". An all-NaN setpoint used to be flown
+    open loop at hover thrust (the vehicle drifting with wind and mass error, the offboard timer fed)."""
+    ap = _ap(name)
+    ap.arm(0.0, True, False)
+    ap.set_mode(0.0, ardupilot.GUIDED if name == "ardupilot" else px4.HOLD)
+    air, moving = np.array([1.0, 2.0, 3.0]), np.array([2.0, 0.0, 0.0])
+    ap.tick(0.0, air, moving, False)
+    _sp(ap, 0.05)
+    if name == "px4":
+        assert ap.set_mode(0.06, px4.OFFBOARD) == mav.MAV_RESULT_ACCEPTED
+    nan3, f32 = (math.nan,) * 3, float(np.finfo(np.float32).max)
+    for k, (p, v, a) in enumerate([(nan3, nan3, nan3), ((f32, math.nan, 0.0), nan3, nan3)]):
+        assert ap.setpoint(0.1 + k, LOCAL, 3072, p, v, a, math.nan)  # taken (it feeds the loss timer) ...
+        assert ap.counts["setpoints_invalid"] == k + 1
+        u = ap.tick(0.1 + k, air, moving, False)  # ... and flown as a stop: braking against the motion
+        assert np.isfinite(u).all() and u[0] < -0.5, u
+        np.testing.assert_array_equal(ap.sp_vel, np.zeros(3))
+    valid = ap.setpoint(2.0, LOCAL, 3072, (f32, f32, -f32), (f32, f32, f32), (f32, f32, f32), math.nan)
+    assert valid and ap.counts["setpoints_invalid"] == 2  # absurd but finite: flown, within the limits
+    assert np.isfinite(ap.tick(2.0, air, moving, False)).all()

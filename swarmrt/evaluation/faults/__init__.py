@@ -7,8 +7,8 @@ passed and none was skipped), ``skipped`` (rows that could not run here, with wh
 group (the docstrings of :mod:`.grid`, :mod:`.kills`, :mod:`.fuzz`, :mod:`.netdrop`, :mod:`.outage`).
 Groups (``--only``): circle, swap, bursts (in-process sweeps); agent-killed-{realtime,lockstep}[-restart],
 sim-killed, supervisor-killed, launcher-killed (real processes); fuzz, absurd-command; router-outage;
-netdrop-40 (network namespaces: needs root and nftables, skipped otherwise); mavlink, mavlink-links (over
-simulated PX4 / ArduPilot autopilots). ``--quick`` shortens the runs
+netdrop-40 (network namespaces: needs root and nftables, skipped otherwise); mavlink, mavlink-links, mavlink-net,
+mavlink-bus (over simulated PX4 / ArduPilot autopilots). ``--quick`` shortens the runs
 and fuzzes 10,000 payloads instead of 100,000 (it fits in CI); the full table takes ~15 min on 2 cores.
 Exit code 0 when ``all_pass``, 1 otherwise.
 """
@@ -63,6 +63,8 @@ GROUPS: dict[str, Group] = {
     "netdrop-40": _one("netdrop", "netdrop_row"),
     "mavlink": _one("mavlink", "mavlink_rows"),  # agents killed / restarted, sim killed / frozen over MAVLink
     "mavlink-links": _one("mavlink_links", "mavlink_links_rows"),  # supervisor killed, 40 % plan loss
+    "mavlink-net": _one("mavlink_net", "mavlink_net_rows"),  # launcher killed, router outage, nftables drop
+    "mavlink-bus": _one("mavlink_bus", "mavlink_bus_rows"),  # fuzz, absurd setpoints
 }
 
 
@@ -114,7 +116,17 @@ def evaluate(names: list[str], quick: bool, work: Path) -> dict:
         "wall_s": walls,
         "protocol": {
             m: importlib.import_module(f"swarmrt.evaluation.faults.{m}").__doc__.strip()
-            for m in ("grid", "kills", "fuzz", "outage", "netdrop", "mavlink", "mavlink_links")
+            for m in (
+                "grid",
+                "kills",
+                "fuzz",
+                "outage",
+                "netdrop",
+                "mavlink",
+                "mavlink_links",
+                "mavlink_net",
+                "mavlink_bus",
+            )
         },  # fmt: skip
     }
 

@@ -34,7 +34,8 @@ the sim's clock ticks and the session sees every child, and stops ``END_MARGIN_S
 last tick (so every ring is drained before the processes write their counters); the run lasts
 ``LEAD_S + n / RATE + END_MARGIN_S + TAIL_S`` s.
 Counted (the run folder's metrics.json): sim ``sim.decode_errors`` / ``sim.overwritten``; agent i
-``per_uav[i].decode_errors`` / ``bus_overwritten``; supervisor top-level ``decode_errors`` minus the agents' /
+``per_uav[i].decode_errors`` (less its vehicle's own, MAVLink, decode errors in ``vehicle.per_uav``) /
+``bus_overwritten``; supervisor top-level ``decode_errors`` minus the agents' /
 ``supervisor_bus_overwritten``. Pass: 0 crashes (every child exits 0), all ``n`` sent, no local ``raised``, and
 per reader ``decode_errors == invalid sent`` to its lanes, or where its ring overwrote samples (real ones
 included) ``decode_errors <= invalid sent <= decode_errors + overwritten``.
@@ -56,12 +57,9 @@ non-finite, a finite distance from the reference, min separation >= d_min.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
-import threading
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -81,9 +79,16 @@ from bus_schemas import (
 from sim.limits import VehicleLimits, clamp_force
 from swarmrt.config import RunConfig, load_config
 from swarmrt.evaluation.faults.fuzz_payloads import BIG, Lane, Payload, generate, lanes, readers
+from swarmrt.evaluation.faults.outside import metrics as _metrics
+from swarmrt.evaluation.faults.outside import (
+    outside_session,  # noqa: F401 (re-exported)
+    state_of,
+)
+from swarmrt.evaluation.faults.outside import wait_until as _wait
+from swarmrt.evaluation.faults.outside import with_run as _with_run
 from swarmrt.evaluation.faults.rows import CIRCLE, FaultRow
-from swarmrt.run.launch import Launcher, free_ports
-from swarmrt.run.runlog import METRICS_JSON, TICKS_CSV, read_ticks_csv
+from swarmrt.run.launch import Launcher
+from swarmrt.run.runlog import TICKS_CSV, read_ticks_csv
 
 log = logging.getLogger(__name__)
 FUZZ_COMMAND = "swarmrt eval faults --only fuzz"
@@ -106,65 +111,14 @@ def fuzz_fault(n: int) -> str:
     return f"{n:,} fuzzed payloads at the running sim, agents and supervisor"
 
 
-# ---------------------------------------------------------------------------------------------- lanes
-def outside_session(ports: list[int]) -> zenoh.Session:
-    """A raw zenoh peer: listens on a free loopback port, connects to ``ports``, multicast scouting off."""
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{free_ports(1)[0]}"]))
-    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{p}" for p in ports]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    return zenoh.open(conf)
-
-
-def _wait(pred: Callable[[], bool], timeout: float, alive: Callable[[], bool]) -> bool:
-    deadline = time.monotonic() + timeout
-    while not pred():
-        if time.monotonic() > deadline or not alive():
-            return False
-        time.sleep(0.01)
-    return True
-
-
-def _with_run(
-    cfg: RunConfig, out: Path, body: Callable[[zenoh.Session, Launcher], dict]
-) -> tuple[dict, dict]:
-    """Launch ``cfg`` into ``out``, run ``body(session, launcher)`` with an outside session open, wait for
-    the run to end (stopped after ``duration_s + WALL_SLACK_S``); ``(body's result, exit info)``."""
-    launcher = Launcher(cfg, out, quiet=True)
-    timed_out = threading.Event()
-    watchdog = threading.Timer(cfg.duration_s + WALL_SLACK_S, lambda: (timed_out.set(), launcher.stop()))
-    got: dict = {}
-    try:
-        launcher.start()
-        watchdog.start()
-        session = outside_session(list(launcher.ports.values()))
-        try:
-            got = body(session, launcher)
-            rc = launcher.wait()
-        finally:
-            session.close()
-    finally:
-        watchdog.cancel()
-        launcher.stop()
-    codes = [c.proc.returncode for c in launcher.children]
-    bad = sum(c != 0 for c in codes) + (cfg.n_uav + 2 - len(codes))
-    return got, {"launcher_rc": rc, "crashes": bad, "timed_out": int(timed_out.is_set())}
-
-
-def _metrics(out: Path) -> dict:
-    try:
-        m = json.loads((out / METRICS_JSON).read_text())
-    except (OSError, ValueError):
-        return {}
-    return m if isinstance(m, dict) else {}
-
-
 # ------------------------------------------------------------------------------------------- fuzz row
+def fuzz_duration_s(n: int) -> int:
+    """The run's length [s] for ``n`` payloads (module docstring)."""
+    return math.ceil(LEAD_S + n / RATE + END_MARGIN_S + TAIL_S)
+
+
 def fuzz_config(n: int) -> RunConfig:
-    return load_config(
-        None, [*OVERRIDES, f"duration_s={math.ceil(LEAD_S + n / RATE + END_MARGIN_S + TAIL_S)}"]
-    )
+    return load_config(None, [*OVERRIDES, f"duration_s={fuzz_duration_s(n)}"])
 
 
 def _send(
@@ -221,11 +175,18 @@ def _send(
     return {"sent": sent, "wall_s": wall, "stopped": stopped}
 
 
-def fuzz_row(quick: bool, work: Path, n: int | None = None, seed: int = SEED) -> FaultRow:
-    """The fuzz row (module docstring): ``n`` payloads (default 100,000; quick 10,000) at a running run in
-    ``work/fuzz``."""
+def fuzz_row(
+    quick: bool,
+    work: Path,
+    n: int | None = None,
+    seed: int = SEED,
+    cfg: RunConfig | None = None,
+    name: str = "fuzz",
+) -> FaultRow:
+    """The fuzz row (module docstring): ``n`` payloads (default 100,000; quick 10,000) at a running run of
+    ``cfg`` (default :func:`fuzz_config`; its length must be :func:`fuzz_duration_s`) in ``work/<name>``."""
     n = n if n is not None else N_QUICK if quick else N_FULL
-    cfg, out = fuzz_config(n), Path(work) / "fuzz"
+    cfg, out = cfg or fuzz_config(n), Path(work) / name
     lanes_ = lanes(cfg)
     payloads = generate(seed, n, lanes_)
     got, ex = _with_run(cfg, out, lambda s, lch: _send(s, lch, cfg, lanes_, payloads))
@@ -234,12 +195,18 @@ def fuzz_row(quick: bool, work: Path, n: int | None = None, seed: int = SEED) ->
     per, sim = m.get("per_uav", {}), m.get("sim") or {}
     dec: dict[str, Any] = {"sim": sim.get("decode_errors"), "supervisor": None}
     ovw: dict[str, Any] = {"sim": sim.get("overwritten"), "supervisor": m.get("supervisor_bus_overwritten")}
+    veh = (m.get("vehicle") or {}).get("per_uav") or {}
     for i in range(cfg.n_uav):
         dec[f"agent{i}"] = per.get(str(i), {}).get("decode_errors")
         ovw[f"agent{i}"] = per.get(str(i), {}).get("bus_overwritten")
     agents = [dec[f"agent{i}"] for i in range(cfg.n_uav)]
     if m.get("decode_errors") is not None and None not in agents:
         dec["supervisor"] = m["decode_errors"] - sum(agents)
+    for i in range(
+        cfg.n_uav
+    ):  # an agent's count includes its vehicle's (MAVLink) decode errors: the bus's only
+        mav = veh.get(f"uav{i}", {}).get("agent", {}).get("decode_errors", 0)
+        dec[f"agent{i}"] = None if dec[f"agent{i}"] is None else dec[f"agent{i}"] - int(mav)
     reasons: dict[str, int] = {}
     for p in payloads:
         reasons[p.reason] = reasons.get(p.reason, 0) + 1
@@ -255,7 +222,7 @@ def fuzz_row(quick: bool, work: Path, n: int | None = None, seed: int = SEED) ->
         **{f"reason_{r}": v for r, v in sorted(reasons.items())},
     }
     ok = []
-    for r in readers(cfg.n_uav):
+    for r in (r for r in readers(cfg.n_uav) if any(r in ln.readers for ln in lanes_)):
         exp = sum(s for s, ln in zip(sent, lanes_, strict=True) if r in ln.readers)
         d, o = dec[r], ovw[r]
         measured.update({f"{r}_invalid_sent": exp, f"{r}_decode_errors": d, f"{r}_overwritten": o})
@@ -320,9 +287,7 @@ def _kick(session: zenoh.Session, launcher: Launcher, cfg: RunConfig) -> dict:
             time.sleep(0.0002)
             continue
         idle_since = time.monotonic()
-        try:
-            st = unpack(s.payload.to_bytes(), DroneState)
-        except DecodeError:
+        if (st := state_of(s)) is None:
             bad += 1
             continue
         states[st.k] = st

@@ -61,19 +61,27 @@ def readers(n_uav: int) -> list[str]:
 
 
 def lanes(cfg: RunConfig) -> list[Lane]:
-    """The fuzz lanes of ``cfg``'s swarm (module docstring); plan readers from the formation's neighbours."""
+    """The fuzz lanes of ``cfg``'s swarm (module docstring); plan readers from the formation's neighbours.
+    Over MAVLink (``vehicle.backend: mavlink``) the sim reads no command and an agent no state on the bus: the
+    command lanes have no reader and go, the state lanes keep the supervisor only."""
     sw, M = cfg.swarm, cfg.n_uav
     offs = cfg.build_scenario().reference.offsets
     nb = {i: formation_neighbours(offs, i, cfg.agent.max_neighbours) for i in range(M)}
     agents = tuple(f"agent{i}" for i in range(M))
-    out = [Lane(keys.cmd(sw, i), Command, ("sim",), 0.36 / (M + 1)) for i in range(M + 1)]
+    mav = cfg.vehicle.backend == "mavlink"  # the sim takes no command, an agent no state over the bus
+    out = [Lane(keys.cmd(sw, i), Command, () if mav else ("sim",), 0.36 / (M + 1)) for i in range(M + 1)]
     out += [
         Lane(keys.plan(sw, j), PlanBroadcast, tuple(f"agent{i}" for i in range(M) if j in nb[i]), 0.375 / M)
         for j in range(M)
     ]
     out += [Lane(keys.sim_report(sw), SimReport, ("supervisor",), 0.14)]
     out += [
-        Lane(keys.state(sw, i), DroneState, (f"agent{i}",) * (i < M) + ("supervisor",), 0.05 / (M + 1))
+        Lane(
+            keys.state(sw, i),
+            DroneState,
+            (f"agent{i}",) * (i < M and not mav) + ("supervisor",),
+            0.05 / (M + 1),
+        )
         for i in range(M + 1)
     ]
     out += [Lane(keys.status(sw, i), AgentStatus, ("supervisor",), 0.05 / (M + 1)) for i in range(M + 1)]

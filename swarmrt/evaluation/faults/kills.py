@@ -12,15 +12,14 @@ Protocol (3 UAVs, triangle on a circle, :data:`~swarmrt.evaluation.faults.procs.
 * supervisor killed (realtime): the run folder must hold ticks.csv rows up to <= 2 s of sim time before the
   kill and a readable metrics.json; no process of the run may remain after the launcher stops.
 * launcher killed (``swarmrt run`` as a process): 20 ms after its first child appeared (spawn), or at sim time
-  ~4 s (mid-run, with the 2 s readability check); no process of the run may remain 10 s later.
+  ~4 s (mid-run, with the 2 s readability check); no process of the run may remain 10 s later (looked
+  for until then; 1 s on end without one ends the look early).
 """
 
 from __future__ import annotations
 
 import json
 import re
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -33,8 +32,11 @@ from swarmrt.evaluation.faults.procs import (
     config,
     kill_agent,
     kill_all,
+    kill_and_look,
     listen_ports,
+    readable,
     run_pids,
+    swarmrt_run,
     ticks_rows,
     wait_for,
 )
@@ -139,21 +141,6 @@ def sim_killed_row(quick: bool, work: Path) -> FaultRow:
         passed=worst is not None and worst <= 1.0 and sum(after) == 0)  # fmt: skip
 
 
-def _readable(out: Path, t_kill: float) -> dict[str, float | int | None]:
-    """How much of a killed run's folder can be read: last ticks.csv time and the lag behind the kill."""
-    try:
-        ticks = read_ticks_csv(out / "ticks.csv", partial=True)
-        last = float(ticks.t[-1]) if len(ticks.t) else None
-    except (OSError, ValueError):
-        last = None
-    try:
-        status = json.loads((out / "metrics.json").read_text()).get("status")
-    except (OSError, ValueError):
-        status = None
-    return {"t_kill_s": t_kill, "last_tick_s": last, "lag_s": None if last is None else t_kill - last,
-            "metrics_readable": int(status is not None)}  # fmt: skip
-
-
 def supervisor_killed_row(quick: bool, work: Path) -> FaultRow:
     """The supervisor SIGKILLed at sim time ~4 s (realtime): the folder is readable up to <= 2 s before it."""
     cfg, out = config("clock=realtime", "duration_s=8"), work / "supervisor-killed"
@@ -163,7 +150,7 @@ def supervisor_killed_row(quick: bool, work: Path) -> FaultRow:
             tap.wait_sim_time(4.0, 120)
             t_kill = tap.poll()
             run.child("supervisor").proc.kill()
-            got = _readable(out, t_kill)
+            got = readable(out, t_kill)
         finally:
             tap.close()
     time.sleep(0.5)
@@ -179,30 +166,23 @@ def supervisor_killed_row(quick: bool, work: Path) -> FaultRow:
                               " left", measured=got, passed=bool(ok))  # fmt: skip
 
 
-def _swarmrt_run(out: Path, *sets: str) -> subprocess.Popen:
-    cmd = [sys.executable, "-m", "swarmrt.cli", "run", LOCAL_SIM, "--out", str(out)]
-    for s in sets:
-        cmd += ["--set", s]
-    return subprocess.Popen(cmd, cwd=_ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-
 def launcher_killed_rows(quick: bool, work: Path) -> list[FaultRow]:
     """``swarmrt run`` SIGKILLed at spawn (first child + 20 ms) and mid-run: nothing left, folder readable."""
     rows = []
     out = work / "launcher-killed-spawn"
-    proc = _swarmrt_run(out, "duration_s=60")
+    proc = swarmrt_run(out, LOCAL_SIM, "duration_s=60")
     try:
         wait_for(lambda: any(a[-1:] != ["--out"] and "_boot" in " ".join(a) for a in run_pids(str(out)).values()),
                  60, "the first child", every=0.002)  # fmt: skip
         time.sleep(0.02)
-        left = _kill_and_look(proc, out)
+        left = kill_and_look(proc, out)
     finally:
         kill_all(str(out))
     rows.append(FaultRow(fault="launcher killed at spawn", command=redo_command("launcher-killed", quick),
                          criterion="no process of the run left 10 s after the kill (first child + 20 ms)",
                          measured={"processes_left": len(left)}, passed=not left))  # fmt: skip
     out = work / "launcher-killed-mid-run"
-    proc = _swarmrt_run(out, "duration_s=60", "clock=realtime")
+    proc = swarmrt_run(out, LOCAL_SIM, "duration_s=60", "clock=realtime")
     try:
         wait_for(lambda: ticks_rows(out) >= 150, 120, "150 rows of ticks.csv")  # the tap's ports are up then
         tap = Tap(listen_ports(str(out)), load_config(_ROOT / LOCAL_SIM))
@@ -211,10 +191,10 @@ def launcher_killed_rows(quick: bool, work: Path) -> list[FaultRow]:
             t_kill = tap.poll()
         finally:
             tap.close()
-        left = _kill_and_look(proc, out)
+        left = kill_and_look(proc, out)
     finally:
         kill_all(str(out))
-    got = _readable(out, t_kill)
+    got = readable(out, t_kill)
     got["processes_left"] = len(left)
     ok = got["lag_s"] is not None and got["lag_s"] <= 2.0 and got["metrics_readable"] and not left
     rows.append(FaultRow(fault="launcher killed mid-run (realtime)", command=redo_command("launcher-killed", quick),
@@ -222,11 +202,3 @@ def launcher_killed_rows(quick: bool, work: Path) -> list[FaultRow]:
                                    "time before it, metrics.json readable",
                          measured=got, passed=bool(ok)))  # fmt: skip
     return rows
-
-
-def _kill_and_look(proc: subprocess.Popen, out: Path) -> dict[int, list[str]]:
-    """SIGKILL the launcher ``proc``; the processes of run ``out`` still alive 10 s later."""
-    proc.kill()
-    proc.wait(10)
-    time.sleep(10.0)
-    return run_pids(str(out))

@@ -85,9 +85,13 @@ def free_udp_base(n: int) -> int:
 def mavlink_config(*overrides: str, n: int = 3, deploy: str = PX4) -> RunConfig:
     """A MAVLink deploy config (PX4 by default) with free autopilot ports (remote and bind bases) and the fault
     rows' limits."""
+    return load_config(_ROOT / deploy, mavlink_sets(*overrides, n=n))
+
+
+def mavlink_sets(*overrides: str, n: int = 3) -> list[str]:
+    """The fault rows' overrides (:data:`BASE`) with free autopilot ports for ``n`` UAVs, then ``overrides``."""
     base = free_udp_base(2 * n)  # one range: the remote and the bind ports never overlap
-    ports = [f"vehicle.remote_base={base}", f"vehicle.bind_base={base + n}"]
-    return load_config(_ROOT / deploy, [*BASE, *ports, *overrides])
+    return [*BASE, f"vehicle.remote_base={base}", f"vehicle.bind_base={base + n}", *overrides]
 
 
 def _kill_agent2(cfg: RunConfig, out: Path) -> float:

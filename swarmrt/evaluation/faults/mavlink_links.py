@@ -20,17 +20,17 @@ import re
 import time
 from pathlib import Path
 
-from swarmrt.evaluation.faults.kills import _readable
 from swarmrt.evaluation.faults.mavlink import mavlink_config
-from swarmrt.evaluation.faults.procs import LiveRun, Tap, run_pids
+from swarmrt.evaluation.faults.procs import LiveRun, Tap, readable, run_pids
 from swarmrt.evaluation.faults.rows import FaultRow, redo_command
 
 KILL_AT_S, LAG_S, LOSS = 4.0, 2.0, 0.4
 
 
-def autopilot_counts(sim_log: str) -> dict[int, dict[str, float]]:
-    """Each simulated autopilot's counters from the sim's ``done at tick N: uav0 {...}; uav1 {...}`` line."""
-    line = re.search(r"done at tick \d+: (.*)$", sim_log, re.M)
+def autopilot_counts(sim_log: str, head: str = r"done at tick \d+") -> dict[int, dict[str, float]]:
+    """Each simulated autopilot's counters from the sim's ``done at tick N: uav0 {...}; uav1 {...}`` line (or
+    the line starting ``head``, e.g. ``autopilots closed``: the counters after the fleet stopped)."""
+    line = re.search(rf"{head}: (.*)$", sim_log, re.M)
     if line is None:
         return {}
     return {int(u): ast.literal_eval(d) for u, d in re.findall(r"uav(\d+) (\{[^}]*\})", line[1])}
@@ -45,7 +45,7 @@ def supervisor_killed_row(quick: bool, work: Path) -> FaultRow:
             tap.wait_sim_time(KILL_AT_S, 120)
             t_kill = tap.poll()
             run.child("supervisor").proc.kill()
-            got = _readable(out, t_kill)
+            got = readable(out, t_kill)
         finally:
             tap.close()
         rcs = {c.name: c.proc.wait(timeout=120) for c in run.launcher.children if c.name != "supervisor"}

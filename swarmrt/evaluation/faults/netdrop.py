@@ -79,7 +79,7 @@ def placements(lab: NetnsLab, n_uav: int) -> dict[str, Placement]:
     }
 
 
-def _launch(cfg: RunConfig, out: Path, lab: NetnsLab) -> tuple[int, bool]:
+def launch(cfg: RunConfig, out: Path, lab: NetnsLab) -> tuple[int, bool]:
     """Run to the end (or stop it after the wall limit); ``(launcher rc, timed out)``."""
     launcher = Launcher(cfg, out, quiet=True, placement=placements(lab, cfg.n_uav))
     timed_out = threading.Event()
@@ -190,7 +190,7 @@ def netdrop_row(quick: bool, work: Path) -> FaultRow:
     cfg = run_config(quick)
     out = Path(work) / "netdrop-40"
     with netns_lab(DROP_PERCENT) as lab:
-        rc, timed_out = _launch(cfg, out, lab)
+        rc, timed_out = launch(cfg, out, lab)
     got, verdict = measure(cfg, out)
     got["launcher_rc"], got["timed_out"] = rc, int(timed_out)
     note = f"run {out}: {verdict}; launcher rc {rc}" + (", stopped at the wall limit" if timed_out else "")

@@ -24,6 +24,10 @@ from swarmrt.run.launch import free_ports
 
 ROOT = Path(__file__).resolve().parents[3]
 OUTAGE_S = 3.0
+CRITERION = (
+    "every UAV held by the failsafe within 0.5 m; ticks recorded after the outage; metrics.json marks the gap "
+    "(tick_gaps)"
+)
 
 
 def _router(endpoint: str, log: Path) -> subprocess.Popen:
@@ -34,9 +38,9 @@ def _router(endpoint: str, log: Path) -> subprocess.Popen:
     return proc
 
 
-def router_outage_row(quick: bool, work: Path) -> FaultRow:  # noqa: ARG001 (the same run either way)
-    """Every UAV held within 0.5 m through a 3 s router outage; the run resumes and marks the gap."""
-    work = work / "router-outage"
+def outage_run(work: Path, sets: list[str] = ()) -> tuple[dict, list[int], int]:
+    """Fly the lab topology (module docstring) in ``work`` with the extra config overrides ``sets``, the router
+    down for ``OUTAGE_S`` at ~4 s of ticks; returns (metrics.json, the exit codes, ticks.csv rows before it)."""
     work.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{free_ports(1)[0]}"
     zdir = ROOT / "deploy" / "zenoh"
@@ -46,6 +50,8 @@ def router_outage_row(quick: bool, work: Path) -> FaultRow:  # noqa: ARG001 (the
     out = work / "run"
     common = ["--config", str(ROOT / "deploy" / "configs" / "lab_wifi.yaml"), "--set", "duration_s=16",
               "--set", "sim.startup_timeout_s=60"]  # fmt: skip
+    for s in sets:
+        common += ["--set", s]
     runs = [["swarmrt.run.supervisor", "--zenoh-config", str(ground), "--out", str(out)]]
     runs += [["agents", "--id", str(i), "--zenoh-config", str(drone)] for i in range(3)]
     runs += [["sim", "--zenoh-config", str(ground)]]
@@ -68,7 +74,11 @@ def router_outage_row(quick: bool, work: Path) -> FaultRow:  # noqa: ARG001 (the
             if p.poll() is None:
                 p.kill()
                 p.wait(10)
-    m = json.loads((out / "metrics.json").read_text())
+    return json.loads((out / "metrics.json").read_text()), rcs, rows_before
+
+
+def held_through(m: dict, rcs: list[int], rows_before: int) -> tuple[dict, bool]:
+    """The row's numbers from an :func:`outage_run` and whether its criterion (module docstring) held."""
     per = (m.get("sim") or {}).get("per_uav") or {}
     fs = [per.get(str(i), {}).get("failsafe", {}) for i in range(3)]
     entries = [f.get("entries", 0) for f in fs]
@@ -81,9 +91,14 @@ def router_outage_row(quick: bool, work: Path) -> FaultRow:  # noqa: ARG001 (the
                 "ticks_expected": m.get("ticks_expected"), "nonzero_exits": sum(rc != 0 for rc in rcs),
                 "min_separation_m": m.get("min_separation_m")}  # fmt: skip
     ok = all(e > 0 for e in entries) and drift is not None and drift <= 0.5 and after and bool(gaps)
+    return measured, bool(ok)
+
+
+def router_outage_row(quick: bool, work: Path) -> FaultRow:  # noqa: ARG001 (the same run either way)
+    """Every UAV held within 0.5 m through a 3 s router outage; the run resumes and marks the gap."""
+    measured, ok = held_through(*outage_run(work / "router-outage"))
     return FaultRow(
         fault="router outage of 3 s (lab topology on loopback)",
         command="swarmrt eval faults --only router-outage",
-        criterion="every UAV held by the failsafe within 0.5 m; ticks recorded after the outage; metrics.json "
-        "marks the gap (tick_gaps)",
-        measured=measured, passed=bool(ok))  # fmt: skip
+        criterion=CRITERION,
+        measured=measured, passed=ok)  # fmt: skip

@@ -9,9 +9,11 @@ and commands, stamping each with ``time.monotonic``.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable
@@ -22,7 +24,9 @@ from swarmrt.bus import Bus, loopback_config
 from swarmrt.config import RunConfig, load_config
 from swarmrt.evaluation.faults.rows import CIRCLE
 from swarmrt.run.launch import Launcher, free_ports
+from swarmrt.run.runlog import read_ticks_csv
 
+ROOT = Path(__file__).resolve().parents[3]
 BASE = [
     *CIRCLE,
     "supervisor.print_every_s=0.5",
@@ -89,6 +93,47 @@ def listen_ports(marker: str) -> list[int]:
             if a == "--listen" and b.startswith("tcp/127.0.0.1:"):
                 ports.append(int(b.rsplit(":", 1)[1]))
     return ports
+
+
+def readable(out: Path, t_kill: float) -> dict[str, float | int | None]:
+    """How much of a killed run's folder can be read: last ticks.csv time and the lag behind the kill."""
+    try:
+        ticks = read_ticks_csv(out / "ticks.csv", partial=True)
+        last = float(ticks.t[-1]) if len(ticks.t) else None
+    except (OSError, ValueError):
+        last = None
+    try:
+        status = json.loads((out / "metrics.json").read_text()).get("status")
+    except (OSError, ValueError):
+        status = None
+    return {"t_kill_s": t_kill, "last_tick_s": last, "lag_s": None if last is None else t_kill - last,
+            "metrics_readable": int(status is not None)}  # fmt: skip
+
+
+def swarmrt_run(out: Path, config: str, *sets: str) -> subprocess.Popen:
+    """``swarmrt run CONFIG --out OUT --set ...`` as its own process (output discarded), in the repository root."""
+    cmd = [sys.executable, "-m", "swarmrt.cli", "run", config, "--out", str(out)]
+    for s in sets:
+        cmd += ["--set", s]
+    return subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def kill_and_look(proc: subprocess.Popen, out: Path, within_s: float = 10.0) -> dict[int, list[str]]:
+    """SIGKILL the launcher ``proc``; the processes of run ``out`` still alive ``within_s`` later (returns
+    early, empty, once none has been seen for 1 s on end: a child between fork and exec carries the
+    launcher's command line, so it is seen too)."""
+    proc.kill()
+    proc.wait(10)
+    end, clear_since = time.monotonic() + within_s, None
+    while time.monotonic() < end:
+        if run_pids(str(out)):
+            clear_since = None
+        elif clear_since is None:
+            clear_since = time.monotonic()
+        elif time.monotonic() - clear_since >= 1.0:
+            return {}
+        time.sleep(0.1)
+    return run_pids(str(out))
 
 
 def ticks_rows(out: Path) -> int:
