@@ -1,6 +1,10 @@
 """``Simulator``: the sim's compute, without I/O. :mod:`sim.server` puts it on the bus; the in-process
 runner calls it directly. Tick k: ``states()`` gives every UAV's :class:`DroneState` at ``t_k``;
-``step(commands, lost)`` applies the forces (ZOH) and integrates the true dynamics to ``t_{k+1}``.
+``step(commands, lost)`` applies the forces (ZOH) and integrates the true dynamics to ``t_{k+1}``. The states
+are what the vehicles' estimators give (``sim.disturbances.sensor``: noise drawn once per tick and a delay of
+whole ticks, :mod:`sim.sensing`; off by default, then the truth): the same draws whether published once or
+again in a tick, so the processes and the in-process runner see the same states. The position-hold failsafe
+flies on them too.
 
 Commands and their age. ``commands`` maps a UAV to the newest command known for it (lockstep: the ones for
 tick k; realtime: the newest that arrived, whatever its tick). A command made for tick ``j`` has, at tick k,
@@ -128,7 +132,7 @@ class Simulator:
         return int(self.world.k - self._cmd_k[i])
 
     def states(self) -> list[DroneState]:
-        return drone_states(self.world.measured_state, self.world.acc, self.world.k, self.world.t)
+        return drone_states(self.world.measured_state, self.world.measured_acc, self.world.k, self.world.t)
 
     def reject(self, uav: int | None, why: str) -> None:
         """Count a refused command of ``uav`` (None: no valid UAV index); the first per UAV is logged."""

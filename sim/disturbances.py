@@ -33,11 +33,19 @@ where ``F`` (M, 3) [N] is the sum of the enabled force effects below and ``m_tru
   height do not push each other down, whichever is a few mm higher. The optional horizontal term pushes close
   neighbours apart (0 when r_xy = 0). Off by default; defaults when enabled: amplitude 2 N, width 0.6 m,
   height 1 m, onset 0.1 m, repulsion 0 N, repulsion width 0.5 m -- ~20 % of a 1 kg UAV's weight directly
-  under a neighbour.
+  under a neighbour. With ``tau_rise`` / ``tau_decay`` > 0 the force follows this static field through a
+  first-order filter (:class:`sim.wake.WakeLag`): a wake that rises and fades as UAVs pass.
+* :class:`sim.aero.WindField` -- a position-keyed mean wind (shear with height, a building's wake), added to
+  the gusts; it acts through the drags. :class:`sim.aero.AeroDrag` -- quadratic drag and rotor drag growing
+  with thrust, on the air-relative velocity.
+
+Not forces, handled by the world: sensor noise and delay (:mod:`sim.sensing`), actuator lag
+(:mod:`sim.actuator`; the effects then see the applied force as ``u``).
 
 Contract used by the world, per control period: ``start_tick()`` once, then for each substep of length h any
 number of ``force(t, pos, vel, u)`` calls (stochastic state is held within a substep) followed by
-``advance(h)``; ``pos``/``vel`` are ALL UAVs' states (M, 3), so interaction effects see the whole swarm (the
+``advance(h)``; before the substep ``pre_substep(t, pos, vel, u)`` gives the effects with their own dynamics
+(those defining it: the wake filter) the state at the substep's start; ``pos``/``vel`` are ALL UAVs' states (M, 3), so interaction effects see the whole swarm (the
 world's RK4 stages pass the stage state of every UAV). New effects implement :class:`Effect` and are added with
 :meth:`Disturbances.add`. Every random draw comes from a child of the seed, one stream per effect, so switching
 one effect on or off does not change the others' draws.
@@ -49,6 +57,8 @@ from typing import Protocol
 
 import numpy as np
 
+from sim.aero import AeroDrag, WindField
+from sim.wake import WakeLag
 from swarmrt.config.disturbances import (
     DisturbanceConfig,
     DownwashConfig,
@@ -127,9 +137,10 @@ class AirDrag:
     state_dependent = True
     substep_varying = False  # the wind it reads is advanced by :class:`Disturbances`
 
-    def __init__(self, cfg: DragConfig, wind: GustWind | None) -> None:
+    def __init__(self, cfg: DragConfig, wind: GustWind | None, air=None) -> None:
         self.k = np.asarray(cfg.k, dtype=float)
         self.wind = wind
+        self.air = air  # positions (M, 3) -> air velocity (M, 3) when the wind field is on, else None
 
     def start_tick(self) -> None:
         pass
@@ -138,6 +149,8 @@ class AirDrag:
         pass
 
     def force(self, t: float, pos: np.ndarray, vel: np.ndarray, u: np.ndarray) -> np.ndarray:
+        if self.air is not None:
+            return -self.k * (vel - self.air(pos))
         rel = vel if self.wind is None else vel - self.wind.velocity
         return -self.k * rel
 
@@ -193,6 +206,10 @@ class Downwash:
         pass
 
     def force(self, t: float, pos: np.ndarray, vel: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.static(pos)
+
+    def static(self, pos: np.ndarray) -> np.ndarray:
+        """The static field (M, 3) [N] at positions (M, 3) [m]."""
         c = self.cfg
         pos = np.asarray(pos, dtype=float)
         d = pos[None, :, :] - pos[:, None, :]  # d[i, j] = p_j - p_i, (M, M, 3)
@@ -215,8 +232,9 @@ class Downwash:
 class Disturbances:
     """The enabled effects for M UAVs; ``force(t, pos (M,3), vel (M,3), u (M,3)) -> (M,3)`` [N].
 
-    ``true_mass`` (M,) [kg]; ``wind_velocity`` (M, 3) [m/s] (zeros without wind). ``rng`` is an int seed, a
-    numpy Generator (child streams are spawned from it) or None (fresh entropy).
+    ``true_mass`` (M,) [kg]; ``wind_velocity`` (M, 3) [m/s] (the uniform gusts; zeros without wind; the
+    field's part is :meth:`air_velocity`). ``rng`` is an int seed, a numpy Generator (child streams are spawned
+    from it) or None (fresh entropy). ``g0`` [m/s^2] sets the hover thrust the rotor drag scales with.
     """
 
     def __init__(
@@ -225,6 +243,7 @@ class Disturbances:
         n_uav: int,
         nominal_mass: float,
         rng: int | np.random.Generator | None = 0,
+        g0: float = 9.81,
     ) -> None:
         self.cfg = cfg
         self.n_uav = n_uav
@@ -239,12 +258,21 @@ class Disturbances:
                 self.effects.append(mm)
         if cfg.wind.enabled:
             self.wind = GustWind(cfg.wind, n_uav, r_wind)
+        self.field = WindField(cfg.wind_field) if cfg.wind_field.enabled else None
+        air = None if self.field is None else self.air_velocity
         if cfg.drag.enabled:
-            self.effects.append(AirDrag(cfg.drag, self.wind))
+            self.effects.append(AirDrag(cfg.drag, self.wind, air))
+        if cfg.aero.enabled:
+            still = self.field is None and self.wind is None
+            self.effects.append(AeroDrag(cfg.aero, None if still else self.air_velocity, nominal_mass * g0))
         if cfg.noise.enabled:
             self.effects.append(ForceNoise(cfg.noise, n_uav, r_noise))
-        if cfg.downwash.enabled:
-            self.effects.append(Downwash(cfg.downwash))  # deterministic: no random stream
+        if cfg.downwash.enabled:  # deterministic: no random stream
+            dw = Downwash(cfg.downwash)
+            c = cfg.downwash
+            dynamic = c.tau_rise > 0.0 or c.tau_decay > 0.0
+            self.effects.append(WakeLag(dw.static, n_uav, c.tau_rise, c.tau_decay) if dynamic else dw)
+        self._pre = [e for e in self.effects if hasattr(e, "pre_substep")]
 
     def add(self, effect: Effect) -> None:
         """Register an extra effect (extension point for downwash etc.)."""
@@ -272,9 +300,19 @@ class Disturbances:
     def wind_velocity(self) -> np.ndarray:
         return np.zeros((self.n_uav, 3)) if self.wind is None else np.array(self.wind.velocity)
 
+    def air_velocity(self, pos: np.ndarray) -> np.ndarray:
+        """Air velocity (M, 3) [m/s] at positions (M, 3): the uniform gusts plus the wind field."""
+        w = np.zeros((self.n_uav, 3)) if self.wind is None else self.wind.velocity
+        return w if self.field is None else w + self.field.velocity(pos)
+
     def start_tick(self) -> None:
         for e in self.effects:
             e.start_tick()
+
+    def pre_substep(self, t: float, pos: np.ndarray, vel: np.ndarray, u: np.ndarray) -> None:
+        """The state (M, 3 each) at a substep's start, for the effects with dynamics of their own."""
+        for e in self._pre:
+            e.pre_substep(t, pos, vel, u)
 
     def advance(self, h: float) -> None:
         if self.wind is not None:

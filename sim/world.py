@@ -14,34 +14,32 @@ Integration, exact where possible:
   the nominal model bit for bit;
 * force constant over the period (mass / thrust-gain mismatch, force noise resampled per tick): exact ZOH
   over ``dt`` with the true acceleration;
-* otherwise (drag, wind, per-substep noise, extra effects): classical RK4 per substep.
+* otherwise (drag, wind, per-substep noise, extra effects, actuator lag): classical RK4 per substep.
+
+Actuator lag (``dist_cfg.actuator``, off by default; :mod:`sim.actuator`): the force applied is the commanded
+``u`` through a first-order lag, evaluated at every RK4 stage; the effects see the applied force.
 
 Residual as the NMPC sees it (paper eq. 5, nominal mass ``m_bar``): over the last period,
 ``m_bar * a_mean = u - delta + m_bar * g`` with ``a_mean = (v_{k+1} - v_k) / dt``, so
 ``last_residual = u + m_bar * g - m_bar * a_mean`` (M, 3) [N]. Feeding ``delta = last_residual`` to
 ``step_np`` reproduces ``v_{k+1}`` exactly (position only to O(dt^2) of the in-period variation).
 
-Sensor noise (off by default) only affects :attr:`World.measured_state`; ``state``, ``acc`` and the residual
+Sensor noise and delay (``dist_cfg.sensor``, or the ``sensor`` argument; off by default; :mod:`sim.sensing`)
+only affect :attr:`World.measured_state` and :attr:`World.measured_acc`; ``state``, ``acc`` and the residual
 are always the truth. Everything is deterministic given ``seed``.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
 
+from sim.actuator import ActuatorLag
 from sim.disturbances import Disturbances
-from swarmrt.config.disturbances import DisturbanceConfig
+from sim.sensing import Sensor
+from swarmrt.config.disturbances import DisturbanceConfig, SensorConfig
 from swarmrt.dynamics import PointMassParams, mean_acceleration, observed_residual, step_np, zoh_step
 
-
-class SensorNoiseConfig(BaseModel):
-    """Gaussian noise on the published state: std ``pos_std`` [m], ``vel_std`` [m/s], i.i.d. per tick."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-    enabled: bool = False
-    pos_std: float = Field(0.0, ge=0.0)
-    vel_std: float = Field(0.0, ge=0.0)
+SensorNoiseConfig = SensorConfig  # the name it had here before it moved into the disturbance tree
 
 
 class World:
@@ -55,7 +53,7 @@ class World:
         substeps: integration substeps per control period.
         seed: seeds every random stream (disturbances, sensor noise).
         x0: initial state (M, 6) = (p, v) [m, m/s]; None puts every UAV at rest at the origin.
-        sensor: sensor-noise config for :attr:`measured_state`.
+        sensor: sensor-noise config for :attr:`measured_state` (None: ``dist_cfg.sensor``).
     """
 
     def __init__(
@@ -67,7 +65,7 @@ class World:
         substeps: int = 10,
         seed: int = 0,
         x0: np.ndarray | None = None,
-        sensor: SensorNoiseConfig | None = None,
+        sensor: SensorConfig | None = None,
     ) -> None:
         if n_uav < 1 or substeps < 1 or not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"World needs n_uav >= 1, substeps >= 1, dt > 0; got {n_uav}, {substeps}, {dt}")
@@ -79,9 +77,11 @@ class World:
         self.n_uav = n_uav
         self.dt = float(dt)
         self.substeps = int(substeps)
-        self.sensor = sensor or SensorNoiseConfig()
-        r_dist, self._r_sensor = np.random.default_rng(seed).spawn(2)
-        self.disturbances = Disturbances(dist_cfg, n_uav, params.mass, r_dist)
+        self.sensor = sensor or dist_cfg.sensor
+        r_dist, r_sensor = np.random.default_rng(seed).spawn(2)
+        self.disturbances = Disturbances(dist_cfg, n_uav, params.mass, r_dist, params.g0)
+        hover = np.tile(params.hover_force(), (n_uav, 1))  # the start-up command
+        self.actuator = ActuatorLag(dist_cfg.actuator, hover) if dist_cfg.actuator.enabled else None
         self._x = np.zeros((n_uav, 6)) if x0 is None else np.array(x0, dtype=float)
         if self._x.shape != (n_uav, 6):
             raise ValueError(f"World x0 must have shape ({n_uav}, 6), got {self._x.shape}")
@@ -89,7 +89,8 @@ class World:
         self._t0 = 0.0
         self._acc = np.zeros((n_uav, 3))
         self._residual = np.zeros((n_uav, 3))
-        self._measured = self._measure()
+        self._sensor = Sensor(self.sensor, r_sensor, self._x, self._acc)
+        self._u_last = hover
 
     # ------------------------------------------------------------------ read-outs
 
@@ -100,8 +101,25 @@ class World:
 
     @property
     def measured_state(self) -> np.ndarray:
-        """Published state (M, 6): ``state`` plus sensor noise drawn once per tick (``state`` when off)."""
-        return self._measured.copy()
+        """Published state (M, 6): ``state`` plus sensor noise drawn once per tick, ``sensor.delay_ticks`` old
+        (``state`` when off)."""
+        return self._sensor.state
+
+    @property
+    def measured_acc(self) -> np.ndarray:
+        """Published acceleration (M, 3) [m/s^2]: ``acc`` of the tick :attr:`measured_state` is of."""
+        return self._sensor.acc
+
+    @property
+    def measurement_noise(self) -> np.ndarray:
+        """The sensor noise (M, 6) in :attr:`measured_state` (zeros when off); drawn from the sensor's own
+        stream, so a world of the same config and seed reproduces it whatever its inputs."""
+        return self._sensor.noise
+
+    @property
+    def applied_force(self) -> np.ndarray:
+        """Force (M, 3) [N] the actuators apply now (the last command when there is no lag)."""
+        return self._u_last.copy() if self.actuator is None else self.actuator.state.copy()
 
     @property
     def acc(self) -> np.ndarray:
@@ -135,9 +153,13 @@ class World:
 
     # ------------------------------------------------------------------ integration
 
+    def _applied(self, t: float, u: np.ndarray) -> np.ndarray:
+        return u if self.actuator is None else self.actuator.applied(t)
+
     def _accel(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        f = self.disturbances.force(t, x[:, 0:3], x[:, 3:6], u)
-        return (u + f) / self.disturbances.true_mass[:, None] + self.params.gravity
+        ua = self._applied(t, u)
+        f = self.disturbances.force(t, x[:, 0:3], x[:, 3:6], ua)
+        return (ua + f) / self.disturbances.true_mass[:, None] + self.params.gravity
 
     def _rk4(self, t: float, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
         def f(tt: float, xx: np.ndarray) -> np.ndarray:
@@ -158,26 +180,28 @@ class World:
         x = self._x
         v0 = x[:, 3:6].copy()
         dist.start_tick()
-        if not dist.active:
+        lag = self.actuator
+        if not dist.active and lag is None:
             x = step_np(self.params, x, u, np.zeros_like(u), self.dt)
             for _ in range(self.substeps):
                 dist.advance(h)
-        elif dist.constant_over_tick:
+        elif dist.constant_over_tick and lag is None:
             x = zoh_step(x, self._accel(t, x, u), self.dt)
             for _ in range(self.substeps):
                 dist.advance(h)
         else:
+            if lag is not None:
+                lag.begin(u, t)
             for s in range(self.substeps):
-                x = self._rk4(t + s * h, x, u, h)
+                ts = t + s * h
+                dist.pre_substep(ts, x[:, 0:3], x[:, 3:6], self._applied(ts, u))
+                x = self._rk4(ts, x, u, h)
                 dist.advance(h)
+            if lag is not None:
+                lag.end(t + self.dt)
+        self._u_last = u.copy()
         self._x = x
         self._k += 1
         self._acc = mean_acceleration(v0, x[:, 3:6], self.dt)
         self._residual = observed_residual(u, self._acc, self.params.mass, self.params.gravity)
-        self._measured = self._measure()
-
-    def _measure(self) -> np.ndarray:
-        if not self.sensor.enabled:
-            return self._x.copy()
-        std = np.array([self.sensor.pos_std] * 3 + [self.sensor.vel_std] * 3)
-        return self._x + std * self._r_sensor.standard_normal(self._x.shape)
+        self._sensor.push(self._x, self._acc)

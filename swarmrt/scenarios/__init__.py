@@ -25,7 +25,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmrt.scenarios.layers import ShuttleReference, downwash_cross, stack_tight
 from swarmrt.scenarios.layouts import formation_offsets, grid_offsets, polygon_offsets, triangle_offsets
+from swarmrt.scenarios.leader import replay_triangle
 from swarmrt.scenarios.paths import PVA, CentreTrajectory, Circle, Hover, Lemniscate, Line
 from swarmrt.scenarios.reference import FormationReference
 from swarmrt.scenarios.swaps import Swap
@@ -41,6 +43,7 @@ __all__ = [
     "Lemniscate",
     "Line",
     "Scenario",
+    "ShuttleReference",
     "Swap",
     "Wander",
     "formation_offsets",
@@ -146,6 +149,14 @@ def _triangle_wander(d_ref: float = 3.0, dz: float = 0.0, seed: int = 0, duratio
     return Scenario("triangle-wander", FormationReference(centre, off), duration, d_ref)
 
 
+def _triangle_replay(recording: int = 0, d_ref: float = 3.0, yaw_deg: float = 0.0, altitude: float = 1.5,
+                     duration: float = 0.0) -> Scenario:  # fmt: skip
+    """Triangle of side ``d_ref`` on a replayed real flight (:func:`swarmrt.scenarios.leader.replay_triangle`);
+    ``duration`` 0: the replay's length."""
+    ref, length = replay_triangle(int(recording), d_ref, yaw_deg, altitude)
+    return Scenario("triangle-replay", ref, float(duration) or length, d_ref)
+
+
 SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "triangle-hover": _triangle_hover,
     "triangle-circle": _triangle_circle,
@@ -156,6 +167,9 @@ SCENARIOS: dict[str, Callable[..., Scenario]] = {
     "grid-circle": _grid_circle,
     "triangle-wander": _triangle_wander,
     "polygon-circle-swap": _polygon_circle_swap,
+    "downwash-cross": downwash_cross,  # layers passing at dz 0.3-0.6 m (swarmrt/scenarios/layers.py)
+    "stack-tight": stack_tight,  # a tight column, levels shuttling in and out (swarmrt/scenarios/layers.py)
+    "triangle-replay": _triangle_replay,  # a real recorded flight (swarmrt/scenarios/leader.py)
 }
 
 
