@@ -21,7 +21,11 @@ from swarmrt.config import RunConfig
 class RunRecord:
     """Per-tick arrays of a run. t (K,), pos/vel (K, M, 3), ref (K, M, 3), force (K, M, 3), residual (K, M, 3)
     true residual over the period that starts at t_k, delta_hat (K, M, 3) the agents' forecast of it (row 0 of
-    their residual forecast; zeros for the nominal model and during the model's warm-up), status (K, M)."""
+    their residual forecast; zeros for the nominal model and during the model's warm-up), status (K, M).
+
+    ``pos``/``vel`` are what the agents were given (the vehicles' estimates: noisy and delayed when
+    ``sim.disturbances.sensor`` is on); ``true_pos``/``true_vel`` (K, M, 3) are the true states at t_k, which
+    tracking and separation are scored on (equal to ``pos``/``vel`` when the sensor model is off)."""
 
     t: np.ndarray
     pos: np.ndarray
@@ -33,6 +37,8 @@ class RunRecord:
     delta_hat: np.ndarray
     agents: list[DroneAgent] = field(default_factory=list)
     wall_s: float = 0.0
+    true_pos: np.ndarray | None = None
+    true_vel: np.ndarray | None = None
 
 
 def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_s: float = 0.0) -> RunRecord:
@@ -45,10 +51,12 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_
     ref, force, resid = np.zeros((K, M, 3)), np.zeros((K, M, 3)), np.zeros((K, M, 3))
     status = np.empty((K, M), dtype=object)
     delta_hat = np.zeros((K, M, 3))
+    true_pos, true_vel = np.zeros((K, M, 3)), np.zeros((K, M, 3))
     wall = time.perf_counter()
     for k in range(K):
         states = sim.states()
         t[k] = sim.t
+        true_pos[k], true_vel[k] = sim.world.state[:, :3], sim.world.state[:, 3:6]
         outs = []
         for i, a in enumerate(agents):
             if idle_s > 0:
@@ -71,4 +79,5 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_
         resid[k] = sim.world.last_residual
         if progress is not None:
             progress(k)
-    return RunRecord(t, pos, vel, ref, force, resid, status, delta_hat, agents, time.perf_counter() - wall)
+    wall = time.perf_counter() - wall
+    return RunRecord(t, pos, vel, ref, force, resid, status, delta_hat, agents, wall, true_pos, true_vel)
