@@ -1,4 +1,4 @@
-"""Importers: real recordings (PX4 ULog, EuRoC / TUM / UZH-FPV pose files, ETH/UCY pedestrians) → :class:`Recording`.
+"""Importers: real recordings (PX4 ULog, EuRoC / TUM / UZH-FPV pose files, ETH/UCY, track CSV) → :class:`Recording`.
 
 Every loader returns a :class:`Recording`: agent id → :class:`~swarmrt.trajectory.Trajectory4D` with absolute times
 in seconds (on the file's own clock), positions in metres (velocities in m/s) in a z-up world frame, plus ``meta``.
@@ -18,6 +18,13 @@ Pose-file detection (:func:`load_pose_csv`, also behind :func:`load_euroc_csv` a
   * time unit: ``[ns]`` / ``[s]`` on the time column wins; EuRoC names imply ns; otherwise ns if the median
     positive time step is > 1e3 (no pose stream is sampled slower than one per 1000 s; ns streams up to 1 MHz have
     steps >= 1e3), else seconds.
+
+Plain track CSV (:func:`load_tracks_csv`, our own format; ``load`` picks it for a ``.csv`` whose header names
+``t`` and ``id``): comma-separated, header line required with the columns ``t,id,x,y,z`` (any order; other columns
+ignored; ``#`` lines and blank lines skipped). ``t`` seconds (any origin, increasing per id), ``id`` any non-empty
+token (one track per id; the same id on separate lines is one track), ``x, y, z`` metres in a z-up world frame
+(ENU: x east / y north / z up, or a room frame with z up). Bad input raises :class:`RecordingFormatError` naming
+the line and column.
 
 Time handling (all loaders): a timestamp equal to the previous one is dropped (first kept), counted in
 ``meta["duplicates_dropped"]``; a decreasing timestamp raises :class:`RecordingFormatError`.
@@ -130,18 +137,22 @@ def _monotonic(path: Path, t: np.ndarray, where: np.ndarray, unit: str = "line")
     return keep, int((~keep).sum())
 
 
-def _table(path: Path) -> tuple[str | None, np.ndarray, np.ndarray, str | None]:
-    """Numeric text table → (header line or None, values (N, C), 1-based line numbers (N,), delimiter)."""
+def _read(path: Path) -> list[str]:
+    """The file's lines (RecordingFormatError if it is not readable text)."""
     try:
-        text = path.read_text()
+        return path.read_text().splitlines()
     except (OSError, UnicodeDecodeError) as e:
         raise _err(path, f"not a readable text file ({e})") from e
+
+
+def _table(path: Path) -> tuple[str | None, np.ndarray, np.ndarray, str | None]:
+    """Numeric text table → (header line or None, values (N, C), 1-based line numbers (N,), delimiter)."""
     header: str | None = None
     delim: str | None = None
     seen = False  # a non-comment line was read: the delimiter is fixed
     rows: list[list[float]] = []
     lines: list[int] = []
-    for n, raw in enumerate(text.splitlines(), 1):
+    for n, raw in enumerate(_read(path), 1):
         s = raw.strip()
         if not s:
             continue
@@ -226,6 +237,59 @@ def load_tum(path: str | Path) -> Recording:
     return load_pose_csv(path)
 
 
+TRACK_COLUMNS = ("t", "id", "x", "y", "z")
+
+
+def _is_tracks_header(line: str) -> bool:
+    names = {x.strip().lower() for x in line.split(",")}
+    return {"t", "id"} <= names
+
+
+def load_tracks_csv(path: str | Path) -> Recording:
+    """Plain track CSV ``t,id,x,y,z`` (module doc) -> one track per id (t [s], pos (N, 3) [m], z up)."""
+    path = _existing(path)
+    body = [
+        (n, s.strip()) for n, s in enumerate(_read(path), 1) if s.strip() and not s.strip().startswith("#")
+    ]
+    if not body:
+        raise _err(path, "empty file: need a header line t,id,x,y,z")
+    hn, header = body[0]
+    names = [x.strip().lower() for x in header.split(",")]
+    missing = [c for c in TRACK_COLUMNS if c not in names]
+    if missing:
+        raise _err(path, f"line {hn}: header {header[:80]!r} lacks column(s) {missing}; need t,id,x,y,z")
+    col = {c: names.index(c) for c in TRACK_COLUMNS}
+    rows: dict[str, list[tuple[int, list[float]]]] = {}
+    for n, s in body[1:]:
+        f = [x.strip() for x in s.split(",")]
+        if len(f) != len(names):
+            raise _err(path, f"line {n} has {len(f)} fields, the header has {len(names)}")
+        vals = []
+        for c in ("t", "x", "y", "z"):
+            try:
+                v = float(f[col[c]])
+            except ValueError:
+                raise _err(
+                    path, f"line {n}, column {col[c] + 1} ({c}): not a number: {f[col[c]]!r}"
+                ) from None
+            if not np.isfinite(v):
+                raise _err(path, f"line {n}, column {col[c] + 1} ({c}): non-finite value {f[col[c]]!r}")
+            vals.append(v)
+        if not f[col["id"]]:
+            raise _err(path, f"line {n}, column {col['id'] + 1} (id): empty id")
+        rows.setdefault(f[col["id"]], []).append((n, vals))
+    if not rows:
+        raise _err(path, "no data rows after the header")
+    tracks, ndup = {}, 0
+    for aid, rs in rows.items():
+        a = np.asarray([v for _, v in rs])
+        keep, nd = _monotonic(path, a[:, 0], np.asarray([n for n, _ in rs]))
+        ndup += nd
+        tracks[aid] = Trajectory4D(a[keep, 0], a[keep, 1:4])
+    meta = _meta(path, "tracks_csv", "z up (ENU or room frame)", "s", duplicates_dropped=ndup)
+    return Recording(path.stem, tracks, _rate(max(tracks.values(), key=lambda tr: len(tr.t)).t), meta)
+
+
 def _eth_ucy(path: Path, table: tuple, name: str) -> Recording:
     header, a, lines, _ = table
     if header is not None or a.shape[1] != 4:
@@ -308,14 +372,16 @@ def load_ulog(path: str | Path, topic: str = "vehicle_local_position") -> Record
 
 
 def load(path: str | Path) -> Recording:
-    """Dispatch on extension / content: ``.ulg`` → ULog; ``.csv`` → pose CSV; ``.txt`` → pose file if it has
+    """Dispatch on extension / content: ``.ulg`` → ULog; ``.csv`` → track CSV (header with ``t`` and ``id``)
+    or pose CSV; ``.txt`` → pose file if it has
     commas or a header, ETH/UCY if it has 4 whitespace columns, TUM if >= 8; anything else → RecordingFormatError."""
     path = _existing(path)
     ext = path.suffix.lower()
     if ext == ".ulg":
         return load_ulog(path)
     if ext == ".csv":
-        return load_pose_csv(path)
+        first = next((x.strip() for x in _read(path) if x.strip() and not x.strip().startswith("#")), "")
+        return load_tracks_csv(path) if _is_tracks_header(first) else load_pose_csv(path)
     if ext == ".txt":
         table = _table(path)
         header, a, _, delim = table

@@ -6,6 +6,14 @@ and ``eth_ucy/avg`` (unweighted mean over the five scenes), ``uzh_fpv`` (one fil
 the davis one, 10 Hz, single drone, 3-D). Windows: 8 observed frames, 12 predicted, stride 1 (``--stride`` for
 the real sets), scene-level (all agents present in the 20 frames).
 
+``--recordings DIR|FILE ...``: any folders of pose recordings in the importers' formats (PX4 ``.ulg``, EuRoC /
+TUM / UZH-FPV pose files, the plain track CSV ``t,id,x,y,z``), one dataset key per folder (files join their
+parent folder's key), each file resampled to 10 Hz and cut into 8 -> 12 frame windows that never cross a file
+(``swarmrt.predictor.recordings``). ``--split test`` keeps only the files that split holds out (whole files or
+dates, never windows; the split that ``ours-real`` was trained and the gates calibrated with); ``all`` (default)
+scores every file. Every recordings table also has constant position ``cp`` next to ``cv``; ``<folder>/moving``
+is the same files' agent-windows that move more than 0.1 m over the 12 predicted frames.
+
 Methods: the classical baselines (cv, kf, kf-ca, ukf) and the learned checkpoints: every ``--ckpt NAME=PATH``,
 or without ``--ckpt`` the shipped ones (``swarmrt/predictor/checkpoints/<method>.pt``, trained on our dataset at
 10 Hz, so also applied without retraining to ``uzh_fpv``). ``eth_ucy/<scene>`` additionally gets the per-scene
@@ -35,6 +43,8 @@ from swarmrt.predictor.methods import (
     load_checkpoint_specs,
     n_samples,
     order_key,
+    real_specs,
+    reference_methods,
     scene_specs,
     shipped_specs,
 )
@@ -169,6 +179,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=CKPT_DIR / "eth_ucy",
         help="folder of per-scene ETH/UCY checkpoints <method>-<scene>.pt (default: the shipped ones)",
     )
+    p.add_argument(
+        "--recordings",
+        nargs="+",
+        default=[],
+        type=Path,
+        metavar="DIR",
+        help="folders (or files) of pose recordings; one dataset key per folder",
+    )
+    p.add_argument(
+        "--split",
+        choices=("all", "train", "val", "test"),
+        default="all",
+        help="with --recordings: score only the files of this whole-file split (default all)",
+    )
     p.add_argument("--classical-only", action="store_true", help="no learned checkpoints")
     p.add_argument("--samples", type=int, default=20, help="S for the best-of-S rows of multimodal methods")
     p.add_argument("--stride", type=int, default=1, help="window stride on the real sets")
@@ -212,38 +236,77 @@ def _print(table: dict) -> None:
     print("\n(metres; latency/GFLOPs: one scene of 70 agents x 8 x 3 on this CPU)")
 
 
+def _recordings(args: argparse.Namespace, windows: dict) -> dict:
+    """Add the ``--recordings`` folders (and their ``/moving`` subsets) to ``windows``; -> {key: info}.
+    ValueError (the message for the user) for a missing path or a key that clashes with another dataset."""
+    from swarmrt.predictor.recordings import moving, recording_windows
+
+    try:
+        rec, info = recording_windows(args.recordings, args.split, stride=args.stride)
+    except FileNotFoundError as e:
+        raise ValueError(str(e)) from None
+    for key, inf in info.items():
+        for name, why in inf["skipped"].items():
+            print(f"{key}: skipped {name}: {why}", file=sys.stderr)
+    clash = set(rec) & set(windows)
+    if clash:
+        raise ValueError(f"recordings folder name(s) {sorted(clash)} clash with other datasets")
+    for key in list(rec):
+        mov = moving(rec[key])
+        if len(mov):
+            rec[f"{key}/moving"] = mov
+            info[f"{key}/moving"] = {"of": key, "min_disp_m": 0.1}
+    windows.update(rec)
+    return info
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.data is None and args.real is None:
-        print("swarmrt eval prediction: give --data and/or --real", file=sys.stderr)
+    if args.data is None and args.real is None and not args.recordings:
+        print("swarmrt eval prediction: give --data, --real and/or --recordings", file=sys.stderr)
         return 2
     methods = classical_methods()
-    scene_methods = None
+    windows = collect(args.data, args.real, args.stride)
+    try:
+        rec_info = _recordings(args, windows) if args.recordings else {}
+    except ValueError as e:
+        print(f"swarmrt eval prediction: {e}", file=sys.stderr)
+        return 2
+    refs = {"cp": reference_methods()["cp"]}
+    eth_dir = None if args.classical_only else args.eth_ckpt_dir
+    cache: dict = {}
+
+    def scene_methods(ds_name: str) -> dict:
+        if ds_name in rec_info:
+            return refs
+        if eth_dir is None or not ds_name.startswith("eth_ucy/"):
+            return {}
+        scene = ds_name.split("/", 1)[1]
+        if scene not in cache:
+            cache[scene] = load_checkpoint_specs(scene_specs(eth_dir, scene))
+        return cache[scene]
+
     if not args.classical_only:
         try:
             import torch
         except ImportError:
             print("swarmrt eval prediction: torch not installed, classical baselines only", file=sys.stderr)
+            eth_dir = None
         else:
             torch.set_num_threads(args.threads)
-            methods.update(load_checkpoint_specs(args.ckpt or shipped_specs()))
-            cache: dict = {}
+            methods.update(load_checkpoint_specs(args.ckpt or shipped_specs() + real_specs()))
 
-            def scene_methods(ds_name: str) -> dict:
-                scene = ds_name.split("/", 1)[1] if ds_name.startswith("eth_ucy/") else None
-                if scene is None:
-                    return {}
-                if scene not in cache:
-                    cache[scene] = load_checkpoint_specs(scene_specs(args.eth_ckpt_dir, scene))
-                return cache[scene]
-
-    table = _evaluate(collect(args.data, args.real, args.stride), methods, args.samples, scene_methods)
+    table = _evaluate(windows, methods, args.samples, scene_methods)
     if any(k.startswith("eth_ucy/") for k in table):
         table["eth_ucy/avg"] = _average(table)
     _print(table)
     if args.json:
         from swarmrt.fileio import atomic_write_json
 
-        atomic_write_json(args.json, {"datasets": table, "protocol": __doc__.strip()})
+        out = {"datasets": table, "protocol": __doc__.strip()}
+        if rec_info:
+            out["recordings"] = rec_info
+            out["recording_paths"] = [str(p) for p in args.recordings]
+        atomic_write_json(args.json, out)
         print(f"wrote {args.json}")
     write_html(args, "prediction", table, None, __doc__.strip())  # no figure: one table per dataset
     return 0

@@ -1,4 +1,4 @@
-"""Classical (non-learned) window predictors in numpy: CV, Kalman CV / CA, UKF coordinated turn.
+"""Classical (non-learned) window predictors in numpy: CV, constant position, Kalman CV / CA, UKF coordinated turn.
 
 One interface for all (and for the learned models' baselines)::
 
@@ -55,16 +55,24 @@ class CVPredictor:
 
     name = "cv"
     params_m = 0
+    gain = 1.0  # multiplies the last step (CPPredictor: 0)
 
     def __init__(self, pred: int = PRED) -> None:
         self.pred = pred
 
     def predict(self, past: np.ndarray, mask: np.ndarray, rate_hz: float) -> np.ndarray:
         past, mask = _prep(past, mask)
-        last, step = past[:, :, -1:], past[:, :, -1:] - past[:, :, -2:-1]
+        last, step = past[:, :, -1:], self.gain * (past[:, :, -1:] - past[:, :, -2:-1])
         out = last + np.arange(1, self.pred + 1)[None, None, :, None] * step
         out[~mask] = np.nan
         return out
+
+
+class CPPredictor(CVPredictor):
+    """Constant position: ``p_hat_k = p_last`` (the hover reference of the recordings tables)."""
+
+    name = "cp"
+    gain = 0.0
 
 
 def _kf_run(z: np.ndarray, F: np.ndarray, Q: np.ndarray, r: float, x0: np.ndarray, P0: np.ndarray, pred: int):
@@ -259,8 +267,13 @@ CLASSICAL = {
 }
 
 
+# references outside Table I's classical set (added to every recordings table)
+REFERENCES = {"cp": CPPredictor}
+
+
 def make_classical(name: str, **kw):
-    """Instance of ``CLASSICAL[name]`` (keyword arguments go to its constructor)."""
-    if name not in CLASSICAL:
-        raise ValueError(f"unknown classical predictor {name!r} (available: {', '.join(CLASSICAL)})")
-    return CLASSICAL[name](**kw)
+    """Instance of ``CLASSICAL[name]`` or ``REFERENCES[name]`` (keyword arguments go to its constructor)."""
+    known = {**CLASSICAL, **REFERENCES}
+    if name not in known:
+        raise ValueError(f"unknown classical predictor {name!r} (available: {', '.join(known)})")
+    return known[name](**kw)

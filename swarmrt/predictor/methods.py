@@ -10,6 +10,9 @@ refinement of the coarse forecast; same interface), ``"predictor"`` -> ``model.p
 any other kind is refused by name. Shipped checkpoints live in ``CKPT_DIR``
 (``swarmrt/predictor/checkpoints/``): ``<method>.pt`` (trained on our dataset, 10 Hz) and
 ``eth_ucy/<method>-<scene>.pt`` (leave-one-out ETH/UCY, 2.5 Hz); ``shipped_specs()`` lists the former.
+A predictor checkpoint whose ``extra`` holds a ``gate`` (``swarmrt.predictor.gate``) loads as a
+``GatedPredictor`` (the model shrunk toward constant velocity). Second-round checkpoints (trained on or gated
+for real flights) live in ``REAL_DIR`` (``swarmrt/predictor/checkpoints_real/``, listed by ``real_specs()``).
 
 This module imports torch only inside the functions that need it.
 """
@@ -21,9 +24,11 @@ from pathlib import Path
 import numpy as np
 
 CKPT_DIR = Path(__file__).parent / "checkpoints"
+REAL_DIR = Path(__file__).parent / "checkpoints_real"
 # Table I order (paper names, lower case); checkpoints named otherwise are appended in name order
 TABLE_ORDER = (
     "cv",
+    "cp",
     "kf",
     "kf-ca",
     "ukf",
@@ -34,6 +39,9 @@ TABLE_ORDER = (
     "gan",
     "lbebm-coupled",
     "ours",
+    "ours-gated",
+    "ours-real",
+    "ours-real-gated",
     "ours-ddpm",
     "ours-ddim",
 )
@@ -49,12 +57,24 @@ def classical_methods() -> dict:
     return {name: make_classical(name) for name in CLASSICAL}
 
 
+def reference_methods() -> dict:
+    """The two references of every recordings table: constant velocity ``cv`` and constant position ``cp``."""
+    from swarmrt.predictor.classical import make_classical
+
+    return {name: make_classical(name) for name in ("cv", "cp")}
+
+
 def shipped_specs(folder: Path = CKPT_DIR) -> list[str]:
     """``NAME=PATH`` for every ``folder/*.pt`` (NAME = file stem), Table I order."""
     paths = (
         sorted(Path(folder).glob("*.pt"), key=lambda p: order_key(p.stem)) if Path(folder).is_dir() else []
     )
     return [f"{p.stem}={p}" for p in paths]
+
+
+def real_specs(folder: Path = REAL_DIR) -> list[str]:
+    """``NAME=PATH`` for every second-round checkpoint ``folder/*.pt`` (trained or gated on real flights)."""
+    return shipped_specs(folder)
 
 
 def scene_specs(folder: Path, scene: str) -> list[str]:
@@ -78,7 +98,7 @@ def _load(path) -> dict:
     return load_checkpoint(path, ("predictor", "refiner"))
 
 
-def _from_checkpoint(ckpt: dict, where: str, sampler: str | None = None) -> object:
+def _from_checkpoint(ckpt: dict, where: str, sampler: str | None = None, name: str | None = None) -> object:
     if ckpt["kind"] == "refiner":
         from swarmrt.predictor.refine import refiner_from_checkpoint
 
@@ -89,6 +109,10 @@ def _from_checkpoint(ckpt: dict, where: str, sampler: str | None = None) -> obje
     model.params_m = sum(p.numel() for p in model.parameters()) / 1e6
     model.rate = float(ckpt["extra"].get("rate_hz") or 0.0)
     model.samples = model.cfg.samples if model.multimodal else 1
+    if "gate" in ckpt["extra"]:
+        from swarmrt.predictor.gate import GatedPredictor
+
+        return GatedPredictor(model, ckpt["extra"]["gate"], name or Path(where).stem)
     return model
 
 
@@ -106,7 +130,7 @@ def load_checkpoint_specs(ckpts: list[str]) -> dict:
                 r = _from_checkpoint(ckpt, path, sampler)
                 out[r.name] = r
             continue
-        out[name] = _from_checkpoint(ckpt, path)
+        out[name] = _from_checkpoint(ckpt, path, name=name)
     return out
 
 

@@ -61,6 +61,8 @@ class PredictorConfig(ModelConfig):
     aug_rotate: bool = True
     aug_flip: bool = True
     aug_time_reverse: bool = False
+    aug_slow: float = Field(0.0, ge=0.0, le=1.0)
+    aug_vertical: float = Field(0.0, ge=0.0, le=1.0)
     prior: Literal["cv", "none"] = "cv"
     samples: int = Field(20, ge=1)
     latent: int = 8

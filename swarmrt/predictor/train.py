@@ -16,7 +16,13 @@ validation ADE (the last epoch without validation windows).
 Augmentation, per window, applied to past and future together in the world frame: ``aug_rotate`` a uniform
 random rotation about z; ``aug_flip`` negate x and/or y, each with p = 0.5; ``aug_time_reverse`` with p = 0.5
 concatenate past + future (20 frames), reverse the time order, and re-split into the first 8 (new past) and the
-last 12 (new future) -- the scene played backwards, valid for kinematics without a preferred time direction.
+last 12 (new future) -- the scene played backwards, valid for kinematics without a preferred time direction;
+``aug_vertical`` (probability) swap the x and z axes, so horizontal manoeuvres become climbs and descents (the
+simulator has little vertical motion); ``aug_slow`` (probability) scale the window's motion about each agent's
+last observed point by ``u^2``, u ~ U(0, 1): the same paths flown slower, down to hover (near-still tracks).
+
+``--recordings DIR...`` adds the *train* files of those folders (whole-file split of
+``swarmrt.predictor.recordings``, 10 Hz) to the training windows and their *val* files to the validation ones.
 
 Deterministic for a given ``cfg.seed`` (torch and numpy seeded, ``torch.set_num_threads(cfg.num_threads)``).
 
@@ -72,6 +78,16 @@ def augment(past: np.ndarray, future: np.ndarray, cfg: PredictorConfig, rng: np.
         sign = np.where(rng.random((B, 2)) < 0.5, -1.0, 1.0).astype(past.dtype)
         for a in (past, future):
             a[..., :2] *= sign[:, None, None, :]
+    if cfg.aug_vertical:
+        sw = rng.random(B) < cfg.aug_vertical
+        for a in (past, future):
+            a[sw] = a[sw][..., [2, 1, 0]]
+    if cfg.aug_slow:
+        k = np.where(rng.random(B) < cfg.aug_slow, rng.random(B) ** 2, 1.0).astype(past.dtype)[
+            :, None, None, None
+        ]
+        last = past[:, :, -1:].copy()
+        past, future = last + k * (past - last), last + k * (future - last)
     return past, future
 
 
@@ -237,10 +253,15 @@ def load_training_windows(a: argparse.Namespace):
         )
     from swarmrt.predictor.windows import windows_from_dataset  # lazy: not needed by train()
 
-    return (
-        windows_from_dataset(a.data, a.scenarios, "train"),
-        windows_from_dataset(a.data, a.scenarios, "val"),
-    )
+    out = [windows_from_dataset(a.data, a.scenarios, split) for split in ("train", "val")]
+    if getattr(a, "recordings", None):
+        from swarmrt.predictor.recordings import recording_windows
+        from swarmrt.predictor.windows import concat_windows
+
+        for i, split in enumerate(("train", "val")):
+            rec, _ = recording_windows(a.recordings, split, out[i].rate_hz)
+            out[i] = concat_windows([out[i], *rec.values()])
+    return out[0], out[1]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -255,6 +276,9 @@ def main(argv: list[str] | None = None) -> int:
     src.add_argument("--data", type=Path, help="our dataset directory")
     src.add_argument("--eth-ucy", type=Path, help="ETH/UCY leave-one-out root (../shared/data/real/eth_ucy)")
     ap.add_argument("--scene", default=None, help="ETH/UCY held-out scene (with --eth-ucy)")
+    ap.add_argument(
+        "--recordings", nargs="*", default=[], help="with --data: real recording folders (train/val files)"
+    )
     ap.add_argument("--out", required=True, type=Path, help="checkpoint path to write")
     ap.add_argument("--config", type=Path, default=None, help="YAML/JSON file of PredictorConfig keys")
     ap.add_argument(
