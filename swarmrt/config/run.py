@@ -86,7 +86,7 @@ class SimConfig(_Strict):
     )
 
 
-ResidualName = Literal["zero", "hold", "gp", "dnn", "gpt", "diffusion"]
+ResidualName = Literal["zero", "hold", "dob", "l1", "gp", "dnn", "gpt", "diffusion", "diffusion-fast", "gp+dob", "dnn+dob", "gpt+dob", "diffusion+dob"]  # fmt: skip
 
 
 class ResidualChoice(_Strict):
@@ -104,9 +104,20 @@ class AgentConfig(_Strict):
         None,
         description="learned predictor checkpoint (None: the shipped swarmrt/predictor/checkpoints/ours.pt)",
     )
+    reference: Literal["scenario", "predicted"] = Field(
+        "scenario",
+        description="scenario: fly the scenario's reference; predicted: every UAV but agent.leader follows the "
+        "leader's predicted track offset by its formation slot (docs/PREDICTION.md, 'In the loop')",
+    )
+    reference_predictor: Literal["oracle", "cv", "ukf", "tcn", "ours", "ours-ddim"] = Field(
+        "ours", description="with reference: predicted, the leader's 12-frame forecast (oracle: its true path)"
+    )
+    leader: int = Field(0, ge=0, description="with reference: predicted, the UAV the others follow")
     residual: ResidualName = Field(
         "zero",
-        description="residual model Delta-hat: zero (nominal DNMPC), gp, dnn, gpt, diffusion (DM-NMPC)",
+        description="residual model Delta-hat: zero (nominal DNMPC), hold, dob (low-pass disturbance observer), "
+        "l1 (L1-adaptive estimate), gp, dnn, gpt, diffusion (DM-NMPC), diffusion-fast (fast sampler), "
+        "<model>+dob (learned residual on the DOB, docs/RESIDUAL.md)",
     )
     residual_ckpt: str | None = Field(
         None, description="checkpoint of a learned residual (None: swarmrt/residual/checkpoints/<model>.pt)"

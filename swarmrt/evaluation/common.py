@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmrt.residual import CHECKPOINT_DIR, NO_CHECKPOINT
+from swarmrt.residual import CHECKPOINT_DIR, NO_CHECKPOINT, base_model, checkpoint_file
 
 METHODS: dict[str, str] = {
     "dnmpc": "zero",
@@ -41,6 +41,11 @@ METHODS: dict[str, str] = {
     "dnn": "dnn",
     "gpt": "gpt",
     "dm": "diffusion",
+    "dob": "dob",  # low-pass disturbance observer (swarmrt/residual/observer.py), cutoff by the val sweep
+    "l1": "l1",  # L1-adaptive estimate (swarmrt/residual/l1.py)
+    "dm-fast": "diffusion-fast",  # the shipped diffusion checkpoint with the fast sampler
+    "dnn+dob": "dnn+dob",  # residual on the observer (Neural-Fly structure), checkpoint dnn+dob.pt
+    "dm+dob": "diffusion+dob",  # checkpoint diffusion+dob.pt
 }
 EVAL_SEED0 = 1000
 
@@ -50,7 +55,8 @@ def method_tree(method: str, ckpt_dir: Path | None) -> dict[str, Any]:
     model = METHODS[method]
     if model in NO_CHECKPOINT:
         return {"agent": {"residual": model}}
-    return {"agent": {"residual": model, "residual_ckpt": str((ckpt_dir or CHECKPOINT_DIR) / f"{model}.pt")}}
+    path = (ckpt_dir or CHECKPOINT_DIR) / checkpoint_file(model)
+    return {"agent": {"residual": model, "residual_ckpt": str(path)}}
 
 
 def check_methods(methods: Sequence[str], ckpt_dir: Path | None) -> None:
@@ -62,9 +68,10 @@ def check_methods(methods: Sequence[str], ckpt_dir: Path | None) -> None:
             continue
         path = Path(method_tree(m, ckpt_dir)["agent"]["residual_ckpt"])
         if not path.is_file():
+            obs = " --set observer_hz=1.0" if METHODS[m].endswith("+dob") else ""  # residual on the observer
             raise SystemExit(
                 f"method {m}: checkpoint {path} not found; make it with "
-                f"`swarmrt train residual --model {METHODS[m]} --data DIR --out {path}`"
+                f"`swarmrt train residual --model {base_model(METHODS[m])} --data DIR --out {path}{obs}`"
             )
 
 

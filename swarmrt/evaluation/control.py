@@ -1,5 +1,6 @@
 """``swarmrt eval control``: force-prediction and tracking error of nominal DNMPC and GP/DNN/GPT/DM-NMPC in
-the Urban, Lab, Factory and Rural scenarios (paper Table III).
+the Urban, Lab, Factory and Rural scenarios (paper Table III), with the observer baselines hold, dob and l1
+(and, by name, the variants dm-fast, dnn+dob, dm+dob: :data:`swarmrt.evaluation.common.METHODS`).
 
 Protocol. Scenario U/L/F/R = our Table II scenario U1-Dense / L1-Indoor / F1-Large / R1-Open (3-UAV triangle on
 its seeded ``triangle-wander`` path in that environment's disturbances, :mod:`swarmrt.dataset.paper`), flown
@@ -27,6 +28,9 @@ from swarmrt.evaluation.common import (
 )
 
 SCENARIOS = {"U": "U1-Dense", "L": "L1-Indoor", "F": "F1-Large", "R": "R1-Open"}
+# default --methods of eval control / formation / noise: the paper's, the observer baselines; the variants
+# (dm-fast, dnn+dob, dm+dob) are asked for by name
+DEFAULT_METHODS = ("dnmpc", "hold", "dob", "l1", "gp", "dnn", "gpt", "dm")
 
 
 def cases(methods: list[str], scenarios: list[str], seeds: int, duration: float, ckpt_dir) -> list[Case]:
@@ -74,7 +78,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "2026-12-15 on the 2-core machine under load, so rather an upper bound). Progress bar with ETA on "
         "stderr when it is a terminal."
     )
-    add_common_arguments(p, duration=30.0)
+    add_common_arguments(p, duration=30.0, methods=DEFAULT_METHODS)
     p.add_argument("--scenarios", default="U,L,F,R", help="comma list of U, L, F, R (default all)")
 
 
@@ -94,10 +98,10 @@ def run(args: argparse.Namespace) -> int:
         ("force_err_n", "tracking_err_m", "formation_rmse_m", "min_separation_m"),
     )
     print(f"\nTable III ({args.seeds} trials x {args.duration:g} s each; mean ± std)")
-    print(f"  {'method':<7} {'scen':<5} {'force err [N]':>16} {'tracking err [m]':>18} {'min sep [m]':>12}")
+    print(f"  {'method':<8} {'scen':<5} {'force err [N]':>16} {'tracking err [m]':>18} {'min sep [m]':>12}")
     for r in rows:
         print(
-            f"  {r['method']:<7} {r['scenario']:<5} {fmt(r['force_err_n']):>16} {fmt(r['tracking_err_m']):>18} "
+            f"  {r['method']:<8} {r['scenario']:<5} {fmt(r['force_err_n']):>16} {fmt(r['tracking_err_m']):>18} "
             f"{r['min_separation_m']['mean']:>12.3f}"
         )
     save_outputs(args, "control", plot, rows, {"rows": rows, "trials": results, "protocol": __doc__.strip()})

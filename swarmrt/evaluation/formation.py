@@ -1,5 +1,6 @@
 """``swarmrt eval formation``: formation-constraint RMSE of nominal DNMPC and GP/DNN/GPT/DM-NMPC at
-d_ref in {1.2, 0.8} m x v in {8, 10} m/s (paper Table IV).
+d_ref in {1.2, 0.8} m x v in {8, 10} m/s (paper Table IV), with the observer baselines hold, dob and l1 (and,
+by name, the variants of :data:`swarmrt.evaluation.common.METHODS`).
 
 Protocol. 3-UAV equilateral triangle with side d_ref on ``triangle-circle`` (radius 20 m, 2 m altitude) at
 speed v, in the Urban environment's disturbances (:data:`swarmrt.dataset.paper.ENVIRONMENTS`: mass error, drag,
@@ -26,6 +27,7 @@ from swarmrt.evaluation.common import (
     run_cases,
     save_outputs,
 )
+from swarmrt.evaluation.control import DEFAULT_METHODS
 
 D_REFS = (1.2, 0.8)
 SPEEDS = (8.0, 10.0)
@@ -79,7 +81,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "cases, measured 2026-12-15 on the 2-core machine under load, so rather an upper bound). Progress bar"
         " with ETA on stderr when it is a terminal."
     )
-    add_common_arguments(p, duration=20.0)
+    add_common_arguments(p, duration=20.0, methods=DEFAULT_METHODS)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -100,9 +102,9 @@ def run(args: argparse.Namespace) -> int:
         results, ("method", "d_ref_m", "v_mps"), ("formation_rmse_m", "tracking_err_m", "min_separation_m")
     )
     print(f"\nTable IV ({args.seeds} trials x {args.duration:g} s each; formation RMSE [m], mean ± std)")
-    print(f"  {'method':<7} {'d_ref':>6} {'v':>5} {'formation RMSE':>18} {'min sep [m]':>12}")
+    print(f"  {'method':<8} {'d_ref':>6} {'v':>5} {'formation RMSE':>18} {'min sep [m]':>12}")
     for r in rows:
-        print(f"  {r['method']:<7} {r['d_ref_m']:>6.1f} {r['v_mps']:>5.0f} {fmt(r['formation_rmse_m'], 4):>18} "
+        print(f"  {r['method']:<8} {r['d_ref_m']:>6.1f} {r['v_mps']:>5.0f} {fmt(r['formation_rmse_m'], 4):>18} "
               f"{r['min_separation_m']['mean']:>12.3f}")  # fmt: skip
     save_outputs(
         args, "formation", plot, rows, {"rows": rows, "trials": results, "protocol": __doc__.strip()}

@@ -37,7 +37,8 @@ from swarmrt.evaluation.common import (
     run_cases,
     save_outputs,
 )
-from swarmrt.residual import NO_CHECKPOINT
+from swarmrt.evaluation.control import DEFAULT_METHODS
+from swarmrt.residual import NO_CHECKPOINT, base_model
 
 KINDS = ("gaussian", "cauchy")
 QUICK = {  # training budgets for 10 s of data (fields absent from a model's Config are ignored)
@@ -122,16 +123,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "load; the models' training on 10 s of data comes on top and was not timed). Progress bar with ETA on"
         " stderr when it is a terminal."
     )
-    add_common_arguments(p, duration=20.0)
+    add_common_arguments(p, duration=20.0, methods=DEFAULT_METHODS)
     p.add_argument("--train-s", type=float, default=10.0, help="seconds of 20 Hz training data (default 10)")
     p.add_argument("--work", type=Path, default=Path("runs/eval-noise"), help="where the models are trained")
 
 
 def run(args: argparse.Namespace) -> int:
     methods = parse_methods(args.methods)
-    bad = [m for m in methods if m not in METHODS]
-    if bad:
-        raise SystemExit(f"--methods: unknown {bad} (choose from {', '.join(METHODS)})")
+    bad = [m for m in methods if m not in METHODS or base_model(METHODS[m]) != METHODS[m]]
+    if bad:  # the variants fly shipped checkpoints; this evaluation trains plain models on its own data
+        raise SystemExit(
+            f"--methods: unknown or not trainable here {bad} (choose from {', '.join(DEFAULT_METHODS)})"
+        )
     cases = []
     for kind in KINDS:
         ckpt_dir = train_models(kind, methods, args.train_s, args.work)

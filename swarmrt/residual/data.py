@@ -198,9 +198,15 @@ def forecast_windows(model, w: ResidualWindows, batch: int = 4096) -> tuple[np.n
 
 
 def reference_rmse(w: ResidualWindows) -> dict:
-    """Reference errors [N]: ``zero`` (Delta-hat = 0) and ``hold_last`` (the last observed Delta held over T;
-    needs H >= 1), as :func:`rmse` dicts."""
+    """Reference errors [N]: ``zero`` (Delta-hat = 0), ``hold_last`` (the last observed Delta held over T;
+    needs H >= 1) and, when the windows hold its history, ``dob`` (the default low-pass observer,
+    :mod:`swarmrt.residual.observer`), as :func:`rmse` dicts."""
+    from swarmrt.residual.observer import DOBResidual
+
     out = {"zero": rmse(np.zeros_like(w.target), w.target)}
     if w.hist.shape[1]:
         out["hold_last"] = rmse(np.broadcast_to(w.hist[:, -1:, 12:15], w.target.shape), w.target)
+    dob = DOBResidual(w.target.shape[1])
+    if w.hist.shape[1] >= dob.history:
+        out["dob"] = rmse(np.broadcast_to(dob.estimate(w.hist)[:, None], w.target.shape), w.target)
     return out

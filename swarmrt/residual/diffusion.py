@@ -19,11 +19,15 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator
 
-from swarmrt.config.learned import ModelConfig
 from swarmrt.residual.learned import LearnedResidual, Normalizer, ResidualWindows
+from swarmrt.residual.observer_fields import ObserverFields
+
+# ``agent.residual=diffusion-fast``: one DDIM step, S = 2, every tick -- the configuration docs/RESIDUAL.md
+# ("Second round") picks from ``swarmrt bench residual`` (speed and forecast quality vs the full sampler)
+FAST_SAMPLING = {"steps": 1, "samples": 2, "resample_every": 1}
 
 
-class DiffusionConfig(ModelConfig):
+class DiffusionConfig(ObserverFields):
     """history H, horizon T [ticks]; K diffusion steps; Adam ``lr`` for ``steps`` steps of ``batch`` windows
     (paper: 2e-4, 50k, 256); U-Net ``width`` (channels of the first stage; x1, x2, x2); ``clip``: x0_hat clamp
     in normalised units (None: off); ``predict``: "x0" (default) or "eps" (the paper's eps_theta) -- on synthetic
@@ -61,6 +65,8 @@ class DiffusionConfig(ModelConfig):
 class DiffusionResidual(LearnedResidual):
     """Delta-hat (B, T, 3) [N] as the mean of S DDPM/DDIM samples; std = their spread."""
 
+    fast_sampling: ClassVar[dict[str, int]] = FAST_SAMPLING  # what ``diffusion-fast`` flies
+
     name: ClassVar[str] = "diffusion"
     Config: ClassVar[type] = DiffusionConfig
 
@@ -85,6 +91,8 @@ class DiffusionResidual(LearnedResidual):
             cfg.samples,
         )
         self._norm_t: tuple | None = None
+        self.resample_every = 1  # R: draw new samples every R ticks, shift the forecast in between
+        self._reuse: tuple | None = None  # (last hist rows (B, 15), age [ticks], mean, std (B, T, 3))
         self.fast = True  # run-time sampling through a traced U-Net
         self._traced: dict[int, Any] = {}
 
@@ -95,8 +103,10 @@ class DiffusionResidual(LearnedResidual):
         steps: int | None = None,
         eta: float | None = None,
         samples: int | None = None,
+        resample_every: int | None = None,
     ) -> None:
-        """Change the run-time sampler ("ddim" | "ddpm"), DDIM steps, eta or S without retraining."""
+        """Change the run-time sampler ("ddim" | "ddpm"), DDIM steps, eta, S or the reuse period R (ticks)
+        without retraining."""
         if sampler is not None:
             if sampler not in ("ddim", "ddpm"):
                 raise ValueError(f"sampler must be 'ddim' or 'ddpm', got {sampler!r}")
@@ -109,6 +119,11 @@ class DiffusionResidual(LearnedResidual):
             self.eta = float(eta)
         if samples is not None:
             self.samples = max(int(samples), 1)
+        if resample_every is not None:
+            if int(resample_every) < 1:
+                raise ValueError(f"resample_every must be >= 1, got {resample_every}")
+            self.resample_every = int(resample_every)
+        self._reuse = None
 
     @property
     def params_m(self) -> float:
@@ -145,6 +160,24 @@ class DiffusionResidual(LearnedResidual):
         )
 
     def _forecast(self, hist: np.ndarray, plan: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """With ``resample_every`` R > 1 (the paper's reuse): a call whose hist is the previous call's advanced
+        by exactly one tick (hist[:, -2] equals the previous hist[:, -1], so a gap, a new batch or repeated
+        conditions always resample) returns the previous samples' forecast shifted by one row, the last row
+        held, until R - 1 shifts have been made; then it samples again."""
+        r = self._reuse
+        if self.resample_every > 1 and r is not None and hist.shape[1] >= 2 and r[2].shape[0] == len(hist):
+            if r[1] + 1 < self.resample_every and np.array_equal(hist[:, -2], r[0]):
+                mean, std = (np.concatenate([a[:, 1:], a[:, -1:]], axis=1) for a in r[2:])
+                self._reuse = (hist[:, -1].copy(), r[1] + 1, mean, std)
+                return mean.copy(), std.copy()
+        mean, std = self._sample_forecast(hist, plan)
+        if self.resample_every > 1:
+            self._reuse = (hist[:, -1].copy(), 0, mean, std)
+            return mean.copy(), std.copy()
+        return mean, std
+
+    def _sample_forecast(self, hist: np.ndarray, plan: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """hist (B, H, 15), plan (B, T, 6) -> mean, std over S fresh samples (B, T, 3) [N]."""
         import torch
 
         with torch.inference_mode():

@@ -21,11 +21,11 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
-from swarmrt.config.learned import ModelConfig
 from swarmrt.residual.learned import LearnedResidual, Normalizer, ResidualWindows
+from swarmrt.residual.observer_fields import ObserverFields
 
 
-class DNNConfig(ModelConfig):
+class DNNConfig(ObserverFields):
     """``history`` >= 1 because u_(t-1), the last row of ``hist``, is an input."""
 
     history: int = Field(1, ge=1)

@@ -30,11 +30,11 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field
 
-from swarmrt.config.learned import ModelConfig
 from swarmrt.residual.learned import LearnedResidual, Normalizer, ResidualWindows
+from swarmrt.residual.observer_fields import ObserverFields
 
 
-class GPConfig(ModelConfig):
+class GPConfig(ObserverFields):
     history: int = 0
     horizon: int = 8
     n_points: int = Field(200, ge=2)

@@ -27,13 +27,13 @@ from typing import Any
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator
 
-from swarmrt.config.learned import ModelConfig
 from swarmrt.residual.learned import LearnedResidual, Normalizer, ResidualWindows
+from swarmrt.residual.observer_fields import ObserverFields
 
 N_TOKEN = 16
 
 
-class GPTConfig(ModelConfig):
+class GPTConfig(ObserverFields):
     history: int = Field(10, ge=1)
     horizon: int = 8
     d_model: int = 32

@@ -146,7 +146,8 @@ def save_residual(path: str | Path, model: LearnedResidual, data_hash: str | Non
 def load_residual(
     path: str | Path, registry: Mapping[str, type[LearnedResidual]]
 ) -> tuple[LearnedResidual, dict]:
-    """(model, checkpoint dict). Clear errors for a missing file, another format or kind, an unknown model."""
+    """(model, checkpoint dict); a model trained on the observer (``config.observer_hz``) comes wrapped in
+    :class:`swarmrt.residual.observer.OnObserver`. Clear errors for a missing file, another format or kind, an unknown model."""
     from swarmrt import checkpoint
 
     ckpt = checkpoint.load_checkpoint(path, "residual")
@@ -158,4 +159,8 @@ def load_residual(
     cfg = cls.Config.from_dict(ckpt["config"], where=f"{path}: config")
     model = cls(cfg, Normalizer.from_dict(ckpt["normalizer"]))
     model.set_state(ckpt["state_dict"])
+    if getattr(cfg, "observer_hz", None) is not None:  # residual on the observer: add the DOB back
+        from swarmrt.residual.observer import OnObserver
+
+        return OnObserver(model, cfg.observer_hz), ckpt
     return model, ckpt

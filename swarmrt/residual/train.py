@@ -4,7 +4,9 @@ Windows come from the dataset's control log (:func:`swarmrt.residual.data.window
 split to fit, the val split for model selection, and the test split for the final report. The model's Config
 (a pydantic ``ModelConfig``) takes its defaults, then ``--config FILE.yaml`` (a mapping of Config fields), then
 ``--set key=value`` (``swarmrt.config.parse_overrides``: values parsed as YAML), then ``--history`` /
-``--horizon``; bad keys are refused by name, in the run config's words. Prints the
+``--horizon``; bad keys are refused by name, in the run config's words. ``--set observer_hz=F`` trains the
+residual-on-observer variant (:mod:`swarmrt.residual.observer`): the model learns Delta_{t+k} - y_DOB,t with
+a DOB of cutoff F Hz, and is scored (and flown, as ``agent.residual=<model>+dob``) with y_DOB added back. Prints the
 val/test force RMSE [N] (vector RMSE, :func:`swarmrt.residual.data.rmse`) of the model against the zero model
 and against holding the last observed Delta, and writes the checkpoint atomically
 (:func:`swarmrt.residual.learned.save_residual`) with the dataset's content hash and these metrics.
@@ -42,6 +44,16 @@ def build_config(cls: type, file: str | None, sets: list[str], history: int | No
     if horizon is not None:
         values["horizon"] = horizon
     return cls.Config.from_dict(values)
+
+
+def on_observer(w, history: int, cutoff_hz: float):
+    """Residual-on-observer training windows: hist (B, >= H_dob, 15) -> its last ``history`` rows, target
+    (B, T, 3) -> target - y_DOB (:func:`swarmrt.residual.observer.observer_targets`)."""
+    from swarmrt.residual.learned import ResidualWindows
+    from swarmrt.residual.observer import observer_targets
+
+    _, target = observer_targets(w.hist, w.target, cutoff_hz)
+    return ResidualWindows(w.hist[:, w.hist.shape[1] - history :], w.plan, target, w.source)
 
 
 def _fmt(m: dict) -> str:
@@ -101,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     from swarmrt.fileio import atomic_write_json
     from swarmrt.residual.data import dataset_hash, windows_from_dataset
     from swarmrt.residual.learned import save_residual
+    from swarmrt.residual.observer import OnObserver, dob_history
 
     args = parser().parse_args(argv)
     try:
@@ -110,8 +123,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"swarmrt train residual: {exc}", file=sys.stderr)
         return 2
     H, T = int(cfg.history), int(cfg.horizon)
+    fc = getattr(cfg, "observer_hz", None)
+    H_load = max(H, dob_history(fc)) if fc is not None else H  # the observer needs its own history
     load = {"train": args.stride, "val": args.eval_stride, "test": args.eval_stride}
-    splits = {s: windows_from_dataset(args.data, H, T, s, args.scenarios, st) for s, st in load.items()}
+    splits = {s: windows_from_dataset(args.data, H_load, T, s, args.scenarios, st) for s, st in load.items()}
     train = splits["train"]
     if args.max_train and len(train) > args.max_train:
         train = train.subset(
@@ -126,11 +141,18 @@ def main(argv: list[str] | None = None) -> int:
         print("swarmrt train residual: no training windows (dataset too short for H + T?)", file=sys.stderr)
         return 2
     model = cls(cfg)
-    fit_metrics = model.fit(train, splits["val"], progress=not args.no_progress)
-    evals = evaluate_splits(model, {"val": splits["val"], "test": splits["test"]})
+    if fc is None:
+        fit_metrics = model.fit(train, splits["val"], progress=not args.no_progress)
+        flying = model
+    else:  # residual on the observer: fit Delta - y_DOB on the model's own H rows, fly with y_DOB added back
+        fit_metrics = model.fit(
+            on_observer(train, H, fc), on_observer(splits["val"], H, fc), not args.no_progress
+        )
+        flying = OnObserver(model, fc)
+    evals = evaluate_splits(flying, {"val": splits["val"], "test": splits["test"]})
     for name, e in evals.items():
         print(f"{name} RMSE [N] over {e['windows']} windows x {T} ticks:")
-        for ref in ("model", "zero", "hold_last"):
+        for ref in ("model", "zero", "hold_last", "dob"):
             if ref in e:
                 label = args.model if ref == "model" else ref
                 print(f"  {label:10s} {_fmt(e[ref])}")

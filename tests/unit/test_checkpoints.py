@@ -69,7 +69,7 @@ def expected() -> dict:
 
 
 def test_every_shipped_checkpoint_has_a_stored_forward_pass():
-    assert len(SHIPPED) == 27 and set(expected()) == {rel(p) for p in SHIPPED}
+    assert len(SHIPPED) == 29 and set(expected()) == {rel(p) for p in SHIPPED}
 
 
 @pytest.mark.parametrize("path", SHIPPED, ids=rel)
