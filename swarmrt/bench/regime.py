@@ -169,8 +169,8 @@ def probes(cfg: DisturbanceConfig) -> dict[str, Any]:
             "wind_field": wind_field_table(cfg), "sensor": sensor_noise(cfg)}  # fmt: skip
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m swarmrt.bench.regime", description=__doc__.splitlines()[0])
+def add_arguments(ap: argparse.ArgumentParser) -> None:
+    """The options of ``swarmrt bench regime`` (and ``python -m swarmrt.bench.regime``)."""
     ap.add_argument("--preset", default="regime2", help="disturbance preset of the new regime")
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per closed-loop run")
     ap.add_argument("--seed", type=int, default=1000)
@@ -186,10 +186,13 @@ def main(argv: list[str] | None = None) -> int:
         help="a YAML mapping overriding parts of the new regime's tree, e.g. '{sensor: {delay_ticks: 0}}'",
     )
     ap.add_argument("--json", type=Path, default=None)
-    args = ap.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
     extra = yaml.safe_load(args.regime_set) or {}
     if not isinstance(extra, dict):
-        ap.error("--regime-set: not a YAML mapping")
+        print("swarmrt bench regime: --regime-set: not a YAML mapping", file=sys.stderr)
+        return 2
     cfg = DisturbanceConfig.model_validate({"preset": args.preset, **extra})
     out: dict[str, Any] = {
         "preset": args.preset,
@@ -204,10 +207,18 @@ def main(argv: list[str] | None = None) -> int:
     if args.ablations:
         regimes = [f"old+{a}" for a in ABLATIONS]
         out["ablations"] = closed_loop(cases, regimes, args.seed, args.duration, ("hold",))
-    out["command"] = "python -m swarmrt.bench.regime " + " ".join(argv if argv is not None else sys.argv[1:])
+    out["command"] = "swarmrt bench regime " + " ".join(
+        sys.argv[3:] if sys.argv[1:3] == ["bench", "regime"] else sys.argv[1:]
+    )
     if args.json is not None:
         atomic_write_text(args.json, json.dumps(out, indent=1))
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m swarmrt.bench.regime", description=__doc__.splitlines()[0])
+    add_arguments(ap)
+    return run(ap.parse_args(argv))
 
 
 if __name__ == "__main__":
