@@ -8,7 +8,14 @@ cover; the predictor's forecast or the last known position for a silent one) -> 
 ``agent.max_neighbours`` nearest UAVs in the formation layout, fixed at start, so the cost of a tick
 depends on the neighbour count, not on the swarm size.
 
-Modes: ``fly`` tracks the scenario reference; ``hold`` and ``estop`` (latched) hover at the position where
+Reference (``agent.reference``): ``scenario`` (default) flies the scenario's reference; ``predicted`` makes every
+UAV but ``agent.leader`` a follower of a leader whose future it does not know: from the leader's observed track
+(the first samples of its plans) ``agent.reference_predictor`` predicts 12 frames, and the PCHIP curve through
+the key points 3/6/9/12 (:class:`swarmrt.predictor.neighbour.LeaderReference`), offset by the follower's slot,
+is its reference; in its NMPC the leader's plan is replaced by that curve. The leader flies its own path with
+separation only (no formation terms).
+
+Modes: ``fly`` tracks the reference; ``hold`` and ``estop`` (latched) hover at the position where
 they were entered; ``land`` descends at 0.5 m/s from there to z = 0. A neighbour never heard from (no plan of
 it released yet) is avoided at its formation slot; one still unheard ``HEAR_WITHIN_S`` after the first tick
 switches a flying agent to ``hold`` until every neighbour was heard from once (then back to ``fly``).
@@ -31,6 +38,7 @@ from bus_schemas import Header, PlanBroadcast, new_epoch
 from swarmrt.config import RunConfig
 from swarmrt.dynamics import PointMassParams
 from swarmrt.linkemu import LinkTable
+from swarmrt.neighbours import NeighbourInput, covers
 from swarmrt.nmpc import NmpcController, NmpcResult
 from swarmrt.predictor import make_predictor
 from swarmrt.predictor.methods import CKPT_DIR
@@ -116,6 +124,30 @@ class DroneAgent:
         self._status, self._stale = "ok", []  # last logged controller status and stale neighbours
         self._t_first = 0.0  # time of the first tick [s]
         self._held_unheard = False  # holding because a neighbour was never heard from
+        self.follow = None  # LeaderReference when this UAV follows the leader's predicted track
+        self._own: np.ndarray | None = None  # (6,) own state at the current tick
+        if cfg.agent.reference == "predicted":
+            self._init_follow(cfg.agent.leader, cfg.agent.reference_predictor)
+
+    def _init_follow(self, lead: int, method: str) -> None:
+        """``agent.reference: predicted``: a follower builds its reference from the leader's predicted track
+        (``method``; ``oracle``: the leader's true path, from the scenario) offset by its formation slot; the
+        leader flies its own path with separation only (no formation terms: it does not wait for anyone)."""
+        ref = self.scenario.reference
+        if not 0 <= lead < ref.n_uav:
+            raise ValueError(f"agent.leader: uav {lead} is not in the scenario's {ref.n_uav} UAVs")
+        if self.uav == lead:
+            return
+        if lead not in self.neighbours:
+            raise ValueError(f"agent.leader: uav {lead} is not among uav{self.uav}'s neighbours "
+                             "(raise agent.max_neighbours)")  # fmt: skip
+        from swarmrt.predictor.neighbour import LeaderReference
+
+        self.follow = LeaderReference(
+            method, (lambda times: ref.ref(lead, times)) if method == "oracle" else None
+        )
+        self._lead, self._slot_offset = lead, ref.offsets[self.uav] - ref.offsets[lead]
+        log.info("uav%d: following uav%d's track predicted by %s", self.uav, lead, method)
 
     def _load_residual(self, cfg: RunConfig):
         """This UAV's residual model; with ``agent.residual_fallback`` a missing torch/checkpoint flies nominal."""
@@ -161,6 +193,8 @@ class DroneAgent:
         """x_ref (N+1, 6) on ``t + k dt`` for the current mode."""
         times = t + self.ctrl.grid
         if self._hold is None:
+            if self.follow is not None:
+                return self._follow_reference(times)
             return self.scenario.reference.ref(self.uav, times)
         t0, p0 = self._hold
         ref = np.zeros((times.size, 6))
@@ -169,6 +203,35 @@ class DroneAgent:
             ref[:, 2] = np.maximum(p0[2] - LAND_SPEED * (times - t0), 0.0)
             ref[:, 5] = np.where(ref[:, 2] > 0.0, -LAND_SPEED, 0.0)
         return ref
+
+    def _follow_reference(self, times: np.ndarray) -> np.ndarray:
+        """x_ref (K, 6) on ``times`` (K,): the leader's predicted (pos, vel) + this UAV's slot offset from it;
+        before the leader was heard from, this UAV's own state extrapolated at constant velocity."""
+        if not self.inbox.history[self._lead]:
+            x = self.scenario.reference.ref(self.uav, times[:1])[0] if self._own is None else self._own
+            ref = np.tile(x, (times.size, 1))
+            ref[:, :3] += np.outer(times - times[0], x[3:6])
+            return ref
+        x = self.follow.state(*self._lead_track(), times)
+        x[:, :3] += self._slot_offset
+        return x
+
+    def _lead_track(self) -> tuple[np.ndarray, np.ndarray]:
+        """The leader's track as received: times (H,) [s], positions (H, 3) [m] (its plans' first samples)."""
+        hist = self.inbox.history[self._lead]
+        return np.array([h[0] for h in hist]), np.array([h[1] for h in hist], dtype=float)
+
+    def _follow_inputs(self, t: float, nbrs: list[NeighbourInput]) -> None:
+        """With ``agent.reference: predicted``: a follower replaces the leader's fresh or late plan by the
+        leader's predicted track (followers do not know the leader's plan, only where it was); the leader
+        keeps separation only."""
+        for nb in nbrs:
+            if self.follow is None:
+                nb.d_ref = None
+            elif (
+                nb.uav == self._lead and nb.plan is not None and covers(nb.plan, t, self.cfg.nmpc.stale_after)
+            ):
+                nb.plan = self.follow.trajectory(*self._lead_track())
 
     # ------------------------------------------------------------------ tick
     def tick(self, state: VehicleState, gone: Collection[int] = ()) -> TickOutput:
@@ -180,11 +243,14 @@ class DroneAgent:
         x0 = state.x
         if not self.tick_ms:
             self._t_first = t
+        self._own = np.asarray(x0[:6], dtype=float)
         self.inbox.release(t)
         self._hold_until_heard(t, state.pos)
         nbrs = self.inbox.neighbour_inputs(
             t, self.d_ref, self.predictor, self.cfg.nmpc.stale_after, self._slot, t + self.ctrl.grid, gone
         )
+        if self.cfg.agent.reference == "predicted":
+            self._follow_inputs(t, nbrs)
         delta, spread = self.feed.forecast(state.k, t, state.pos, state.vel, self.ctrl.previous)
         x_ref = self.reference(t)
         cpu1 = time.thread_time()

@@ -7,7 +7,7 @@ swarmrt replay RUN_DIR [--speed X] [--bus]    play run.mcap back into the live v
 swarmrt sim --config CONFIG.yaml --standalone   the sim alone as MAVLink autopilots (vehicle.backend: mavlink)
 swarmrt agent|sim|supervisor|router ...     one process role (field bring-up, systemd units; see --help)
 swarmrt status|estop|mode ...                the operator's console: who is alive, E-stop, mode requests
-swarmrt bench nmpc|bus|predict|residual|swarm|mavlink [--json FILE]   benchmarks (print a table, write JSON)
+swarmrt bench nmpc|bus|predict|residual|swarm|mavlink|live|regime [--json FILE]   benchmarks (print a table, write JSON)
 swarmrt eval prediction|control|formation|noise|horizon|tsne|faults    the paper's tables and figures; the fault table
 swarmrt train predictor|residual|refiner                        learned models (torch)
 """
@@ -34,6 +34,7 @@ BENCHES = {
         "setpoint/telemetry latency over MAVLink to the simulated autopilot; agent CPU per tick vs the bus",
     ),
     "live": ("swarmrt.bench.live", "deadline misses of realtime 3-UAV runs with and without the live view"),
+    "regime": ("swarmrt.bench.regime", "magnitude of each second-round sim effect and what it does to hold"),
 }
 
 
@@ -60,6 +61,7 @@ EVALS = {
     "horizon": "Fig. 6: hover tracking error and solve time against the NMPC horizon N",
     "tsne": "Fig. 7: t-SNE of true against estimated residuals",
     "faults": "field safety: every fault (kills, link sweeps, fuzz, outage, real drop) as a pass/fail table",
+    "follow": "a formation following a leader on references built from its predicted key points",
 }
 TRAINERS = {
     "predictor": ("swarmrt.predictor.train", "train the trajectory predictor"),

@@ -2,7 +2,7 @@
 
 The decoupled predictor outputs, per agent, key points at future steps ``KP_STEPS`` = 3, 6, 9, 12 (1-based, at
 the frame period ``dt_frame``); :func:`keypoints_to_reference` interpolates them into a position reference on
-any time grid.
+any time grid, :func:`keypoints_to_state_reference` into position and velocity (the NMPC's x_ref).
 """
 
 from __future__ import annotations
@@ -39,6 +39,23 @@ def keypoints_to_reference(
     only. The curve passes exactly through every knot. Outside the knots: before the first knot the first knot
     is held; after the last knot the reference extrapolates linearly with the last segment's secant slope.
     """
+    return _hermite(kp, t_last, dt_frame, t_query, p_last)[0]
+
+
+def keypoints_to_state_reference(
+    kp: np.ndarray, t_last: float, dt_frame: float, t_query: np.ndarray, p_last: np.ndarray | None = None
+) -> np.ndarray:
+    """:func:`keypoints_to_reference` with its exact time derivative: (A, K, 6) = (pos [m], vel [m/s]), the
+    NMPC's state reference. Velocity is zero where the first knot is held (before it) and the last segment's
+    secant slope after the last knot, so position and velocity agree everywhere."""
+    pos, vel = _hermite(kp, t_last, dt_frame, t_query, p_last)
+    return np.concatenate([pos, vel], axis=2)
+
+
+def _hermite(
+    kp: np.ndarray, t_last: float, dt_frame: float, t_query: np.ndarray, p_last: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities (A, K, 3) of the PCHIP curve of :func:`keypoints_to_reference`."""
     kp = np.asarray(kp, dtype=np.float64)
     if kp.ndim != 3 or kp.shape[1:] != (4, 3):
         raise ValueError(f"kp must have shape (A, 4, 3), got {kp.shape}")
@@ -61,8 +78,14 @@ def keypoints_to_reference(
     h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
     h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
     out = h00 * y[i] + h10 * h * m[i] + h01 * y[i + 1] + h11 * h * m[i + 1]  # (K, A, 3)
+    # d/dt of the Hermite basis (ds/dt = 1/h)
+    d00, d10 = (6 * s**2 - 6 * s) / h, 3 * s**2 - 4 * s + 1
+    d01, d11 = (-6 * s**2 + 6 * s) / h, 3 * s**2 - 2 * s
+    vel = d00 * y[i] + d10 * m[i] + d01 * y[i + 1] + d11 * m[i + 1]  # (K, A, 3)
+    vel[tq < t[0]] = 0.0
     after = tq > t[-1]
     if after.any():
         slope = (y[-1] - y[-2]) / (t[-1] - t[-2])
         out[after] = y[-1] + (tq[after] - t[-1])[:, None, None] * slope
-    return np.moveaxis(out, 0, 1)
+        vel[after] = slope
+    return np.moveaxis(out, 0, 1), np.moveaxis(vel, 0, 1)
