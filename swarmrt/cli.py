@@ -62,6 +62,7 @@ EVALS = {
     "tsne": "Fig. 7: t-SNE of true against estimated residuals",
     "faults": "field safety: every fault (kills, link sweeps, fuzz, outage, real drop) as a pass/fail table",
     "follow": "a formation following a leader on references built from its predicted key points",
+    "residual": "offline force-forecast RMSE of every residual method on recorded flights (CSV control logs, ULog)",
 }
 TRAINERS = {
     "predictor": ("swarmrt.predictor.train", "train the trajectory predictor"),

@@ -9,6 +9,10 @@ Windows never cross a UAV boundary, a gap in the tick counter ``k``, or a change
 labels live on the 10 Hz frames, and control tick at time t takes the label of the last frame at or before t
 (frame k covers [t_k, t_{k+1})), so every window sits inside one contiguous train/val/test time block.
 The run-time condition of one agent is built the same way by ``agents.residual_feed.ResidualFeed``.
+
+Recordings (control-log CSVs, PX4 ULogs; docs/RESIDUAL.md "Real residuals") are read by
+:func:`logs_from_recordings` and windowed by :func:`windows_from_logs` (each vehicle's ticks split 70/15/15 in
+time); :func:`windows_from_any` takes either a dataset folder or a recording file/folder.
 """
 
 from __future__ import annotations
@@ -210,3 +214,105 @@ def reference_rmse(w: ResidualWindows) -> dict:
     if w.hist.shape[1] >= dob.history:
         out["dob"] = rmse(np.broadcast_to(dob.estimate(w.hist)[:, None], w.target.shape), w.target)
     return out
+
+
+# --- recordings: control-log CSV files and PX4 ULogs (docs/RESIDUAL.md, "Real residuals") -------------------
+
+RECORDING_SPLITS = (0.70, 0.15, 0.15)  # time fractions train / val / test of each recording, as the dataset
+
+
+def is_recording_dir(path: str | Path) -> bool:
+    """True for a folder (or file) of recordings rather than a swarmrt dataset (which has a manifest)."""
+    path = Path(path)
+    return path.is_file() or not (path / "manifest.json").is_file()
+
+
+def recording_files(path: str | Path) -> list[Path]:
+    """The recordings of ``path``: itself if a file, else its ``*.csv`` and ``*.ulg`` files, sorted."""
+    path = Path(path)
+    if path.is_file():
+        return [path]
+    if not path.is_dir():
+        raise FileNotFoundError(f"{path}: no such file or folder")
+    files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".csv", ".ulg") and p.is_file())
+    if not files:
+        raise ValueError(f"{path}: no .csv control logs or .ulg files (and no manifest.json)")
+    return files
+
+
+def logs_from_recordings(
+    path: str | Path, mass: float | None = None, dt: float = 0.05, ulog_ticks: str = "airborne"
+) -> list[ControlLog]:
+    """ControlLogs (each with ``.meta``) of a recording file or folder: control-log CSVs
+    (:mod:`swarmrt.dataset.controllog`) and PX4 ULogs (:mod:`swarmrt.dataset.ulog_residual`, needs ``mass``)."""
+    from swarmrt.dataset.controllog import read_controllog
+    from swarmrt.dataset.ulog_residual import read_ulog_residual
+
+    logs = []
+    for f in recording_files(path):
+        if f.suffix.lower() == ".ulg":
+            if mass is None:
+                raise ValueError(f"{f}: a ULog needs the vehicle's mass m_bar (--mass KG) to form Delta")
+            logs.append(read_ulog_residual(f, mass, dt, ulog_ticks))
+        else:
+            logs.append(read_controllog(f, mass, dt))
+    return logs
+
+
+def windows_from_logs(
+    logs: list[ControlLog], history: int, horizon: int, split: str | None = None, stride: int = 1
+) -> ResidualWindows:
+    """Windows of recording logs (all of them for ``split`` None); ``split`` keeps each vehicle's first 70 % of ticks (train), the next 15 %
+    (val) or the last 15 % (test) by tick number, never crossing a gap or a change of split."""
+    from types import SimpleNamespace
+
+    if split is None:  # no labels: windows cut only at vehicle changes and gaps
+        parts = [windows_from_control_log(lg, history, horizon, stride) for lg in logs]
+        return concat_windows(parts, history, horizon)
+    parts = []
+    for log in logs:
+        lab = np.empty(len(log.k), dtype=object)
+        for uav in np.unique(log.uav):
+            rows = np.flatnonzero(log.uav == uav)
+            k = log.k[rows] - log.k[rows].min()
+            n = log.k[rows].max() - log.k[rows].min() + 1
+            a, b = round(RECORDING_SPLITS[0] * n), round((RECORDING_SPLITS[0] + RECORDING_SPLITS[1]) * n)
+            lab[rows] = np.where(k < a, "train", np.where(k < b, "val", "test"))
+        # each row is its own "frame" (t = row number), so every tick carries its own label
+        rowt = np.arange(len(log.k), dtype=float)
+        relog = ControlLog(log.scenario, rowt, log.k, log.uav, log.omega, log.u, log.delta)
+        parts.append(
+            windows_from_control_log(
+                relog, history, horizon, stride, split, SimpleNamespace(t=rowt, split=lab)
+            )
+        )
+    return concat_windows(parts, history, horizon)
+
+
+def windows_from_any(
+    path: str | Path,
+    history: int,
+    horizon: int,
+    split: str | None = "train",
+    scenarios: list[str] | None = None,
+    stride: int = 1,
+    mass: float | None = None,
+) -> ResidualWindows:
+    """:func:`windows_from_dataset` for a swarmrt dataset folder, :func:`windows_from_logs` of
+    :func:`logs_from_recordings` for a recording file or folder (``scenarios`` then selects file stems)."""
+    if not is_recording_dir(path):
+        return windows_from_dataset(path, history, horizon, split, scenarios, stride)
+    logs = [lg for lg in logs_from_recordings(path, mass) if not scenarios or lg.scenario in scenarios]
+    return windows_from_logs(logs, history, horizon, split, stride)
+
+
+def data_hash(path: str | Path, scenarios: list[str] | None = None) -> str:
+    """:func:`dataset_hash` for a dataset; for recordings the SHA-256 over the files' SHA-256s."""
+    import hashlib
+
+    from swarmrt.dataformat import sha256
+
+    if not is_recording_dir(path):
+        return dataset_hash(path, scenarios)
+    files = [f for f in recording_files(path) if not scenarios or f.stem.split(".")[0] in scenarios]
+    return hashlib.sha256("".join(sha256(f) for f in files).encode()).hexdigest()

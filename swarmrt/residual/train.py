@@ -1,7 +1,8 @@
 """``swarmrt train residual``: fit a residual model (diffusion | gp | dnn | gpt) on a swarmrt dataset.
 
-Windows come from the dataset's control log (:func:`swarmrt.residual.data.windows_from_dataset`): the train
-split to fit, the val split for model selection, and the test split for the final report. The model's Config
+Windows come from the dataset's control log (:func:`swarmrt.residual.data.windows_from_dataset`), or from a
+folder of recordings (control-log CSVs, PX4 ULogs; :func:`swarmrt.residual.data.windows_from_any`, each
+vehicle's ticks split 70/15/15 in time, ``--mass`` for files without Delta or mass): the train split to fit, the val split for model selection, and the test split for the final report. The model's Config
 (a pydantic ``ModelConfig``) takes its defaults, then ``--config FILE.yaml`` (a mapping of Config fields), then
 ``--set key=value`` (``swarmrt.config.parse_overrides``: values parsed as YAML), then ``--history`` /
 ``--horizon``; bad keys are refused by name, in the run config's words. ``--set observer_hz=F`` trains the
@@ -89,7 +90,14 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--model", required=True, choices=list(MODELS), help="which residual model to fit")
     p.add_argument(
-        "--data", required=True, type=Path, help="dataset folder (swarmrt dataset generate --out DIR)"
+        "--data",
+        required=True,
+        type=Path,
+        help="dataset folder (swarmrt dataset generate --out DIR), or a recording file or folder of control-log "
+        "CSVs / PX4 .ulg (docs/RESIDUAL.md, 'Real residuals'; each vehicle split 70/15/15 in time)",
+    )
+    p.add_argument(
+        "--mass", type=float, help="m_bar [kg] for recordings without Delta or mass (ULog: required)"
     )
     p.add_argument("--out", required=True, type=Path, help="checkpoint file to write (e.g. residual_gp.pt)")
     p.add_argument("--config", help="YAML mapping of the model's config keys")
@@ -111,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     import numpy as np
 
     from swarmrt.fileio import atomic_write_json
-    from swarmrt.residual.data import dataset_hash, windows_from_dataset
+    from swarmrt.residual.data import data_hash, windows_from_any
     from swarmrt.residual.learned import save_residual
     from swarmrt.residual.observer import OnObserver, dob_history
 
@@ -126,7 +134,14 @@ def main(argv: list[str] | None = None) -> int:
     fc = getattr(cfg, "observer_hz", None)
     H_load = max(H, dob_history(fc)) if fc is not None else H  # the observer needs its own history
     load = {"train": args.stride, "val": args.eval_stride, "test": args.eval_stride}
-    splits = {s: windows_from_dataset(args.data, H_load, T, s, args.scenarios, st) for s, st in load.items()}
+    try:
+        splits = {
+            s: windows_from_any(args.data, H_load, T, s, args.scenarios, st, args.mass)
+            for s, st in load.items()
+        }
+    except (ValueError, OSError) as exc:  # a bad recording names its file, line and column
+        print(f"swarmrt train residual: {exc}", file=sys.stderr)
+        return 2
     train = splits["train"]
     if args.max_train and len(train) > args.max_train:
         train = train.subset(
@@ -164,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
         "train_windows": len(train),
         "stride": args.stride,
     }
-    save_residual(args.out, model, dataset_hash(args.data, args.scenarios), metrics)
+    save_residual(args.out, model, data_hash(args.data, args.scenarios), metrics)
     print(f"wrote {args.out}", file=sys.stderr)
     if args.json:
         atomic_write_json(args.json, metrics)

@@ -11,7 +11,7 @@ after the end it holds the end sample still.
 :data:`REPLAYS` names the recordings (``replay:<name>`` in ``swarmrt eval follow``) with their scale and
 speed: ``uzh-fpv-5`` (UZH-FPV ``indoor_forward_5``, racing drone, 19 s, median 3.0 m/s, kept as flown) and
 ``crazyflie-spiral`` (crazyflie_mocap ``20240816_00_22_16``, a 31.5 s spiral climb from the floor to 1.5 m at
-up to 1.1 m/s, scaled 3x in space at its own pace: the 3 m formation's scale, up to 3.4 m/s, 4.5 m of climb).
+up to 1.1 m/s, scaled 3x in space at its own pace: the 3 m formation's scale, up to 3.5 m/s, 4.5 m of climb).
 ``triangle-replay`` (scenario, :func:`replay_triangle`): the triangle of side ``d_ref`` on a replay,
 ``recording`` the index in :data:`REPLAYS`.
 """

@@ -12,7 +12,9 @@ Layers (who may import whom):
 The core also never imports orchestration or the offline tools (``predictor/evaluate.py`` timing itself with
 ``bench.predict`` was such a break), with one named exception: ``swarmrt.dataset.importers``, the readers of
 real recordings (ETH/UCY, UZH-FPV, PX4 ULog), which ``swarmrt train predictor --eth-ucy`` trains on; it imports
-only the core itself, which the test checks too. Every import counts, including those inside functions: a lazy import is
+only the core itself, which the test checks too. The readers of residual recordings
+(``swarmrt.dataset.controllog``, ``swarmrt.dataset.ulog_residual``), which ``swarmrt train residual`` trains on,
+are exceptions of the same kind (they may import each other). Every import counts, including those inside functions: a lazy import is
 still a dependency. No import cycles between modules remain (lazy imports included).
 """
 
@@ -77,7 +79,11 @@ def _layer(mod: str) -> str:
 
 
 # tool modules the core may import (each must itself import only the core; checked below)
-CORE_READABLE_TOOLS = ("swarmrt.dataset.importers",)
+CORE_READABLE_TOOLS = (
+    "swarmrt.dataset.importers",
+    "swarmrt.dataset.controllog",
+    "swarmrt.dataset.ulog_residual",
+)
 
 ALLOWED = {
     "bus_schemas": {"bus_schemas"},
@@ -105,7 +111,7 @@ def test_layer_rules():
                 bad.append(f"{rel}:{line}: {mod} ({src}) imports {dep} ({_layer(dep)})")
     for mod in CORE_READABLE_TOOLS:
         for line, dep in graph[mod]:
-            if _layer(dep) not in ALLOWED["core"]:
+            if _layer(dep) not in ALLOWED["core"] and dep not in CORE_READABLE_TOOLS:
                 bad.append(f"{modules[mod].relative_to(ROOT)}:{line}: {mod} (read by the core) imports {dep}")
     assert not bad, "imports that break the layer rules:\n" + "\n".join(sorted(bad))
 
