@@ -164,7 +164,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> None:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.epilog = (
         "Duration with the defaults (3 leaders x 6 references x 10 seeds, 30 s runs, the UZH-FPV replay 19.2 s): "
-        "46 min at --jobs 1 on the 2-core machine shared with other jobs (2026-12-21: wander 19, uzh-fpv-5 16, "
+        "about 46 min at --jobs 1 on the 2-core machine shared with other jobs (2026-12-21: wander 19, uzh-fpv-5 16, "
         "crazyflie-spiral 11 min; ours-ddim is half of it). Progress bar with ETA on stderr when it is a "
         "terminal. --quick: 2 seeds, 6 s (tests)."
     )

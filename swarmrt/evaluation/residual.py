@@ -94,6 +94,11 @@ def score_folder(models: dict, path: Path, args) -> tuple[list[dict], dict]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.epilog = (
+        "Duration: about 5 min on the 2-core machine (shared with other jobs, 2026-12-21) for the three folders "
+        "of docs/bench/residual_real.json (6,336 windows each for the two simulator folders, every method); "
+        "the diffusion rows take most of it."
+    )
     p.add_argument("--data", required=True, type=Path, action="append", help="recording or dataset folder")
     p.add_argument("--methods", default=",".join(METHODS), help=f"comma list from {', '.join(METHODS)}")
     p.add_argument("--ckpt-dir", type=Path, help="checkpoints folder (default: the shipped ones)")
