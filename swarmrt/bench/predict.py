@@ -3,7 +3,9 @@
 Protocol: one scene of ``--agents`` agents x 8 observed frames x 3 axes (random-walk tracks, 10 Hz), every
 method through its common ``predict`` interface (learned models in eval mode under ``torch.inference_mode``),
 one warm-up call, then ``--repeats`` timed calls (``perf_counter``); median and p90. Multimodal methods get a
-second row, ``protocol: best-of-S``, timing ``predict_samples`` with S = ``--samples`` (default 20). Learned
+second row, ``protocol: best-of-S``, timing ``predict_samples`` with S = ``--samples`` (default 20); ``samples``
+in the JSON = the samples drawn per agent in that call (the refiner's deterministic row: its mean of
+``cfg.samples``; the refiner's best-of-S row: S samples in one batched forward pass per denoising step). Learned
 models are the shipped checkpoints (``swarmrt/predictor/checkpoints/*.pt``) or every ``--ckpt NAME=PATH``;
 every learned architecture without one is a freshly initialised net of the default width (latency does not
 depend on the weights; ``trained: false`` in the JSON). Thread settings are printed and stored: torch
@@ -33,6 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, default=20, help="S for the best-of-S rows (default 20)")
     p.add_argument("--ckpt", action="append", default=[], metavar="NAME=PATH", help="trained predictor(s)")
     p.add_argument("--json", type=Path, default=None, help="write results to this JSON file")
+    p.add_argument("--samplers", default="ddim,ddpm", help="rows of a refiner checkpoint (default ddim,ddpm)")
+    p.add_argument("--only", default="", help="comma-separated method names to time (default: all)")
 
 
 def _methods(args: argparse.Namespace) -> dict:
@@ -48,7 +52,7 @@ def _methods(args: argparse.Namespace) -> dict:
     from swarmrt.predictor.model import LearnedPredictor, PredictorConfig
     from swarmrt.predictor.nets import METHOD_NAMES, MODEL_NAMES
 
-    trained = load_checkpoint_specs(args.ckpt or shipped_specs())
+    trained = load_checkpoint_specs(args.ckpt or shipped_specs(), tuple(args.samplers.split(",")))
     for m in trained.values():
         m.trained = True
     for name in MODEL_NAMES:
@@ -70,6 +74,9 @@ def run(args: argparse.Namespace) -> int:
     from swarmrt.predictor.metrics import protocol
 
     methods = _methods(args)
+    if args.only:
+        keep = set(args.only.split(","))
+        methods = {k: v for k, v in methods.items() if k in keep}
     rows = []
     jobs = [
         (n, s)
@@ -82,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
             {
                 "method": name,
                 "protocol": protocol(s),
+                "samples": s if s > 1 else int(getattr(m, "mean_of", 1)),
                 "latency_ms": measure(m, args.agents, args.repeats, samples=s if s > 1 else 0),
                 "params_m": float(getattr(m, "params_m", 0.0) or 0.0),
                 "trained": bool(getattr(m, "trained", False)),

@@ -174,7 +174,7 @@ def add_arguments(ap: argparse.ArgumentParser) -> None:
     ap.epilog = (
         "Duration: about 3-5 min on the 2-core machine with the defaults (6 cases x 2 regimes x 2 methods x 20 s; "
         "scaled from `--cases stack-tight --duration 5`, 10 s under load on 2026-12-21); --ablations adds "
-        "about 7 min (7 effects x 6 cases x 20 s of hold). The probes alone (--no-closed-loop): about 2 s."
+        "about 6 min (6 effects x 6 cases x 20 s of hold). The probes alone (--no-closed-loop): about 2 s."
     )
     ap.add_argument("--preset", default="regime2", help="disturbance preset of the new regime")
     ap.add_argument("--duration", type=float, default=20.0, help="simulated seconds per closed-loop run")

@@ -8,11 +8,22 @@ config with ``seed = EVAL_SEED0 + s`` (paths, gusts and noise all differ from th
 the models were trained). Per run (in-process lockstep, :func:`swarmrt.run.inprocess.run_inprocess`), after
 ``skip_s`` of warm-up:
 
-* ``tracking_err_m``: RMS over ticks and UAVs of ``||p - p_ref||`` (3-D);
+* ``tracking_err_m``: RMS over ticks and UAVs of ``||p - p_ref||`` (3-D), p the TRUE position
+  (``RunRecord.true_pos``, never the noisy, delayed estimate the agents got with ``sim.disturbances.sensor``
+  on); ``z_tracking_err_m`` the same in z; ``z_pass_err_m`` in z over the ticks and UAVs under a pass only
+  (:func:`swarmrt.evaluation.paired.pass_mask`; None where there are none) and ``pass_ticks`` their number;
 * ``force_err_n``: RMS over ticks and UAVs of ``||Delta-hat_t - Delta_t||`` (3-D), Delta-hat the first row of the
   forecast the NMPC used at tick t, Delta the simulator's true residual over that tick (for ``dnmpc``,
-  Delta-hat = 0, so this is the RMS residual itself);
-* ``formation_rmse_m``: RMS of ``C_ij = ||p_i - p_j|| - d_ref`` over the formation pairs (paper eq. 1).
+  Delta-hat = 0, so this is the RMS residual itself); ``force_err_horizon_n`` the same over every row j of that
+  forecast against Delta_{t+j} (the whole forecast, :func:`swarmrt.evaluation.paired.horizon_force_err`);
+* ``formation_rmse_m``: RMS of ``C_ij = ||p_i - p_j|| - d_ref`` over the formation pairs (paper eq. 1);
+* ``min_separation_m`` and ``separation_violations`` / ``separation_violation_events`` (true pair distance below
+  ``nmpc.d_min``, whole run; :func:`swarmrt.evaluation.paired.separation_violations`);
+* ``pairing_key``: the hash of the trial's config without its residual model (paired trials share it).
+
+Rows add ``paired_vs`` (paired per-seed differences against every other method of the cell, bootstrap 95 % CI
+and wins: :mod:`swarmrt.evaluation.paired`) and ``training_seed`` (the ``seed`` of the learned method's
+checkpoint config; None for the methods without a checkpoint).
 """
 
 from __future__ import annotations
@@ -75,6 +86,29 @@ def check_methods(methods: Sequence[str], ckpt_dir: Path | None) -> None:
             )
 
 
+def training_seed(method: str, ckpt_dir: Path | None) -> int | None:
+    """The training seed stored in ``method``'s checkpoint config (None: no checkpoint, or no seed stored)."""
+    tree = method_tree(method, ckpt_dir)["agent"]
+    if "residual_ckpt" not in tree:
+        return None
+    import torch
+
+    seed = torch.load(tree["residual_ckpt"], weights_only=True, map_location="cpu")["config"].get("seed")
+    return None if seed is None else int(seed)
+
+
+def add_row_fields(rows: list[dict], trials: list[dict], cell_keys: Sequence[str], metrics: Sequence[str],
+                   ckpt_dir: Path | None) -> None:  # fmt: skip
+    """``paired_vs`` on ``metrics`` within each cell (:func:`swarmrt.evaluation.paired.add_paired`) and
+    ``training_seed`` of every row, in place."""
+    from swarmrt.evaluation.paired import add_paired
+
+    add_paired(rows, trials, cell_keys, metrics)
+    seeds = {m: training_seed(m, ckpt_dir) for m in dict.fromkeys(r["method"] for r in rows)}
+    for r in rows:
+        r["training_seed"] = seeds[r["method"]]
+
+
 @dataclass
 class Case:
     """One closed-loop run: ``labels`` (e.g. method, scenario, seed) and the RunConfig tree."""
@@ -96,6 +130,13 @@ def run_case(case: Case) -> dict[str, Any]:
     except ImportError:
         pass
     from swarmrt.config import RunConfig
+    from swarmrt.evaluation.paired import (
+        PASS_RADIUS_WIDTHS,
+        horizon_force_err,
+        pairing_key,
+        pass_mask,
+        separation_violations,
+    )
     from swarmrt.metrics import constrained_pairs, formation_rmse, pair_distances
     from swarmrt.run.inprocess import run_inprocess
 
@@ -104,15 +145,29 @@ def run_case(case: Case) -> dict[str, Any]:
     k0 = int(round(case.skip_s / cfg.nmpc.dt))
     d_ref = rec.agents[0].d_ref
     pairs = constrained_pairs(d_ref)
-    track = np.linalg.norm(rec.pos[k0:] - rec.ref[k0:], axis=-1)
+    pos = rec.pos if rec.true_pos is None else rec.true_pos  # scored on the truth, not the sensor estimate
+    err = pos[k0:] - rec.ref[k0:]
+    track = np.linalg.norm(err, axis=-1)
     ferr = np.linalg.norm(rec.delta_hat[k0:] - rec.residual[k0:], axis=-1)
+    passes = pass_mask(rec.ref[k0:], PASS_RADIUS_WIDTHS * cfg.sim.disturbances.downwash.width)
+    sep = separation_violations(pos, cfg.nmpc.d_min)
     solve = np.concatenate([a.ctrl.stats.solve_ms for a in rec.agents])
     out: dict[str, Any] = {
         **case.labels,
+        "pairing_key": pairing_key(case.tree),
         "tracking_err_m": float(np.sqrt(np.mean(track**2))),
+        "z_tracking_err_m": float(np.sqrt(np.mean(err[..., 2] ** 2))),
+        "z_pass_err_m": float(np.sqrt(np.mean(err[..., 2][passes] ** 2))) if passes.any() else None,
+        "pass_ticks": int(passes.sum()),
         "force_err_n": float(np.sqrt(np.mean(ferr**2))),
-        "formation_rmse_m": float(formation_rmse(rec.pos, pairs, d_ref, skip=k0)),
-        "min_separation_m": float(np.min(pair_distances(rec.pos)[0])),
+        "force_err_horizon_n": None
+        if rec.forecast is None
+        else horizon_force_err(rec.forecast, rec.residual, k0),
+        "formation_rmse_m": float(formation_rmse(pos, pairs, d_ref, skip=k0)),
+        "min_separation_m": float(np.min(pair_distances(pos)[0])),
+        "separation_violations": sep["ticks"],
+        "separation_violation_events": sep["events"],
+        "d_min_m": float(cfg.nmpc.d_min),
         "fallback_ticks": int(np.sum(rec.status != "ok")),
         "residual_failures": int(sum(a.feed.failures for a in rec.agents)),
         "residual_rejected": int(sum(a.feed.rejected for a in rec.agents)),
@@ -123,31 +178,44 @@ def run_case(case: Case) -> dict[str, Any]:
         else 0.0,
     }
     if case.traces:
-        dist, _ = pair_distances(rec.pos, pairs)
+        dist, _ = pair_distances(pos, pairs)
         out["t"] = rec.t.tolist()
         out["pair_dist_m"] = dist.tolist()
         out["d_ref_m"] = [float(d_ref[i, j]) for i, j in pairs]
     return out
 
 
-def run_cases(cases: list[Case], jobs: int, desc: str) -> list[dict[str, Any]]:
-    """Run every case (spawned workers when jobs > 1), with a progress bar; results in case order."""
+def run_cases(cases: list[Case], jobs: int, desc: str, partial: Path | None = None) -> list[dict[str, Any]]:
+    """Run every case (spawned workers when jobs > 1), with a progress bar; results in case order. With
+    ``partial``, each result is also appended to that JSON-lines file as it completes (a run cut short keeps
+    the trials it finished)."""
+    import json
+
     from tqdm import tqdm
 
+    def done(r: dict[str, Any]) -> dict[str, Any]:
+        if partial is not None:
+            with open(partial, "a") as f:
+                f.write(json.dumps(r) + "\n")
+        return r
+
     if jobs <= 1:
-        return [run_case(c) for c in tqdm(cases, desc=desc, unit="run", file=sys.stderr, disable=None)]
+        return [done(run_case(c)) for c in tqdm(cases, desc=desc, unit="run", file=sys.stderr, disable=None)]
     ctx = multiprocessing.get_context("spawn")  # never fork a process that holds torch state
     with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
         futs = [pool.submit(run_case, c) for c in cases]
-        for _ in tqdm(
+        for f in tqdm(
             as_completed(futs), total=len(futs), desc=desc, unit="run", file=sys.stderr, disable=None
         ):
-            pass
+            done(f.result())
         return [f.result() for f in futs]
 
 
-def mean_std(values: Sequence[float]) -> dict[str, float]:
-    x = np.asarray(values, dtype=float)
+def mean_std(values: Sequence[float | None]) -> dict[str, float] | None:
+    """Mean, std (ddof 1) and n of the values that are not None (None if there are none)."""
+    x = np.asarray([v for v in values if v is not None], dtype=float)
+    if x.size == 0:
+        return None
     return {
         "mean": float(np.mean(x)),
         "std": float(np.std(x, ddof=1)) if x.size > 1 else 0.0,

@@ -6,7 +6,8 @@ Protocol. 3-UAV equilateral triangle with side d_ref on ``triangle-circle`` (rad
 speed v, in the Urban environment's disturbances (:data:`swarmrt.dataset.paper.ENVIRONMENTS`: mass error, drag,
 gusty wind, force noise, downwash), d_min 0.5 m, ``--duration`` simulated seconds in lockstep; trial s uses
 seed 1000 + s. Metric: RMS of ``C_ij = ||p_i - p_j|| - d_ref`` over the three pairs after 2 s (paper eq. 1);
-mean ± std over the trials. Note the dataset's flights are slower (its speeds are Table II's, 1-5 m/s), so
+mean ± std over the trials. Each row also has ``paired_vs`` on ``formation_rmse_m`` (and ``paired_vs_by_metric``
+on tracking and separation violations; :mod:`swarmrt.evaluation.paired`) and ``training_seed``. Note the dataset's flights are slower (its speeds are Table II's, 1-5 m/s), so
 8-10 m/s asks the learned models to extrapolate.
 """
 
@@ -18,6 +19,7 @@ from swarmrt.evaluation.common import (
     EVAL_SEED0,
     Case,
     add_common_arguments,
+    add_row_fields,
     case_tree,
     check_methods,
     fmt,
@@ -98,9 +100,10 @@ def run(args: argparse.Namespace) -> int:
         for s in range(args.seeds)
     ]
     results = run_cases(cases, args.jobs, "eval formation")
-    rows = group(
-        results, ("method", "d_ref_m", "v_mps"), ("formation_rmse_m", "tracking_err_m", "min_separation_m")
-    )
+    rows = group(results, ("method", "d_ref_m", "v_mps"),
+                 ("formation_rmse_m", "tracking_err_m", "min_separation_m", "separation_violations"))  # fmt: skip
+    add_row_fields(rows, results, ("d_ref_m", "v_mps"),
+                   ("formation_rmse_m", "tracking_err_m", "separation_violations"), args.ckpt_dir)  # fmt: skip
     print(f"\nTable IV ({args.seeds} trials x {args.duration:g} s each; formation RMSE [m], mean ± std)")
     print(f"  {'method':<8} {'d_ref':>6} {'v':>5} {'formation RMSE':>18} {'min sep [m]':>12}")
     for r in rows:

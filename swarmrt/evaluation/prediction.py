@@ -21,8 +21,12 @@ checkpoints ``<method>-<scene>.pt`` of ``--eth-ckpt-dir`` (default: the shipped 
 learned method is evaluated only where its training frame rate matches the dataset's.
 
 Protocol per row: ``deterministic`` (one prediction per agent; multimodal nets: top-scoring mode / latent at
-z = 0) and, for multimodal methods, also ``best-of-S`` (S = ``--samples``, default 20: per agent the minimum
-ADE and, separately, the minimum FDE over S samples). ``params_m``: million parameters; ``gflops``: one forward
+z = 0; the diffusion refiner ``ours-ddim``/``ours-ddpm``: coarse + the mean of its ``samples`` corrections) and,
+for multimodal methods, also ``best-of-S`` (S = ``--samples``, default 20: per agent the minimum ADE and,
+separately, the minimum FDE over S samples) and ``best-of-S-joint`` (one sample index for all agents of a window,
+the one minimising the window's mean ADE, resp. FDE; ``swarmrt.predictor.metrics``). The same S samples give the
+JSON's ``calibration`` {dataset: {method: summary}} (spread vs error, coverage of the S-sample range per horizon
+step; ``swarmrt.predictor.calibration``) and the ``--calibration-png`` figure. ``params_m``: million parameters; ``gflops``: one forward
 on 70 agents x 8 x 3 counted by ``torch.utils.flop_counter`` (None for the numpy baselines); ``latency_ms``:
 median wall time of that call (one scene, this CPU, torch threads as set by ``--threads``).
 """
@@ -70,47 +74,67 @@ def _cost(name: str, method, rate_hz: float, samples: int) -> tuple[float, float
     return _CACHE[key]
 
 
-def _score(method, w: Windows, samples: int, chunk: int = 64) -> tuple[float, float]:
-    """(ADE, FDE) [m] over present agents, predicting ``chunk`` windows at a time (bounded memory)."""
-    ades, fdes = [], []
+def _score(method, w: Windows, samples: int, chunk: int = 64, cal=None) -> dict[str, tuple[float, float]]:
+    """-> {protocol: (ADE, FDE)} [m] over present agents, predicting ``chunk`` windows at a time (bounded
+    memory). ``samples`` > 1: one ``predict_samples`` call per chunk gives ``best-of-S`` (per-agent minima) and
+    ``best-of-S-joint`` (one sample index per window); ``cal`` (a ``Calibration``) also gets those samples."""
+    from swarmrt.predictor.metrics import joint_per_agent
+
+    errs: dict[str, list] = {}
     for i in range(0, len(w), chunk):
         sl = slice(i, i + chunk)
-        past, mask = w.past[sl], w.mask[sl]
+        past, mask, fut = w.past[sl], w.mask[sl], w.future[sl]
         if not mask.any():
             continue
         if samples > 1:
             pred = method.predict_samples(past, mask, w.rate_hz, samples)
+            parts = {protocol(samples): per_agent(pred, fut, mask)}
+            parts[protocol(samples, joint=True)] = joint_per_agent(pred, fut, mask)
+            if cal is not None:
+                cal.add(pred[mask], fut[mask])
         else:
-            pred = method.predict(past, mask, w.rate_hz)
-        a, f = per_agent(pred, w.future[sl], mask)
-        ades.append(a)
-        fdes.append(f)
-    return float(np.concatenate(ades).mean()), float(np.concatenate(fdes).mean())
+            parts = {protocol(1): per_agent(method.predict(past, mask, w.rate_hz), fut, mask)}
+        for k, v in parts.items():
+            errs.setdefault(k, []).append(v)
+    return {
+        k: (float(np.concatenate([a for a, _ in v]).mean()), float(np.concatenate([f for _, f in v]).mean()))
+        for k, v in errs.items()
+    }
 
 
-def _rows(name: str, method, w: Windows, samples: int) -> list[dict]:
+def _rows(name: str, method, w: Windows, samples: int, cal: dict | None = None) -> list[dict]:
+    """Table rows of one method on one dataset; multimodal methods add their calibration summary to ``cal``."""
+    from swarmrt.predictor.calibration import Calibration
+
     out = []
     for s in sorted({1, samples if n_samples(method) > 1 else 1}):
-        ade, fde = _score(method, w, s)
+        acc = Calibration() if s > 1 and cal is not None else None
+        scores = _score(method, w, s, cal=acc)
+        if acc is not None:
+            cal[name] = acc.summary()
         lat, gf = _cost(name, method, w.rate_hz, s if s > 1 else 0)
-        out.append(
-            {
-                "method": name,
-                "ade_m": ade,
-                "fde_m": fde,
-                "protocol": protocol(s),
-                "params_m": float(getattr(method, "params_m", 0.0) or 0.0),
-                "gflops": gf,
-                "latency_ms": lat,
-                "windows": len(w),
-                "agents": int(w.n_agents),
-            }
-        )
+        for prot, (ade, fde) in scores.items():
+            out.append(
+                {
+                    "method": name,
+                    "ade_m": ade,
+                    "fde_m": fde,
+                    "protocol": prot,
+                    "params_m": float(getattr(method, "params_m", 0.0) or 0.0),
+                    "gflops": gf,
+                    "latency_ms": lat,
+                    "windows": len(w),
+                    "agents": int(w.n_agents),
+                }
+            )
     return out
 
 
-def _evaluate(windows: dict[str, Windows], methods: dict, samples: int = 20, scene_methods=None) -> dict:
-    """{dataset: rows}; ``scene_methods(ds_name) -> {name: method}`` adds per-dataset methods (ETH/UCY)."""
+def _evaluate(
+    windows: dict[str, Windows], methods: dict, samples: int = 20, scene_methods=None, calibration=None
+) -> dict:
+    """{dataset: rows}; ``scene_methods(ds_name) -> {name: method}`` adds per-dataset methods (ETH/UCY);
+    ``calibration`` (a dict) receives {dataset: {method: Calibration.summary()}} of the multimodal methods."""
     from tqdm import tqdm
 
     table = {}
@@ -118,19 +142,23 @@ def _evaluate(windows: dict[str, Windows], methods: dict, samples: int = 20, sce
         windows.items(), desc="eval prediction", unit="dataset", file=sys.stderr, disable=None
     ):
         ms = {**methods, **(scene_methods(ds_name) if scene_methods else {})}
-        rows = []
+        rows, cal = [], {}
         for m_name in sorted(ms, key=order_key):
             m = ms[m_name]
             rate = getattr(m, "rate", None)
             if rate and abs(rate - w.rate_hz) > 1e-3 * rate:
                 continue  # a learned model trained at another frame rate
             if len(w):
-                rows.extend(_rows(m_name, m, w, samples))
+                rows.extend(_rows(m_name, m, w, samples, cal))
         table[ds_name] = rows
+        if calibration is not None and cal:
+            calibration[ds_name] = cal
     return table
 
 
-def collect(data: Path | None, real: Path | None, stride_real: int = 1) -> dict[str, Windows]:
+def collect(
+    data: Path | None, real: Path | None, stride_real: int = 1, per_scenario: bool = True
+) -> dict[str, Windows]:
     out: dict[str, Windows] = {}
     if data is not None:
         from swarmrt.dataformat import Dataset
@@ -138,7 +166,8 @@ def collect(data: Path | None, real: Path | None, stride_real: int = 1) -> dict[
         names = Dataset(data).scenarios
         parts = {n: windows_from_dataset(data, n, "test") for n in names}
         out["swarmrt"] = concat_windows(list(parts.values()))
-        out.update({f"swarmrt/{n}": w for n, w in parts.items()})
+        if per_scenario:
+            out.update({f"swarmrt/{n}": w for n, w in parts.items()})
     if real is not None:
         from swarmrt.predictor.windows import windows_from_eth_ucy, windows_from_recording
 
@@ -194,10 +223,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="with --recordings: score only the files of this whole-file split (default all)",
     )
     p.add_argument("--classical-only", action="store_true", help="no learned checkpoints")
+    p.add_argument(
+        "--samplers",
+        default="ddim,ddpm",
+        help="rows of a refiner checkpoint: ddim, ddpm or ddim,ddpm (default)",
+    )
+    p.add_argument(
+        "--no-per-scenario",
+        action="store_true",
+        help="score our test split as a whole only (no swarmrt/<scenario>)",
+    )
     p.add_argument("--samples", type=int, default=20, help="S for the best-of-S rows of multimodal methods")
     p.add_argument("--stride", type=int, default=1, help="window stride on the real sets")
     p.add_argument("--threads", type=int, default=2, help="torch intra-op threads (default 2)")
     p.add_argument("--json", type=Path, default=None, help="write Table I as JSON")
+    p.add_argument(
+        "--calibration-png",
+        type=Path,
+        default=None,
+        help="write the calibration figure of the sampling methods (dataset swarmrt, else the first) as PNG",
+    )
     add_html_argument(p)
 
 
@@ -265,7 +310,7 @@ def run(args: argparse.Namespace) -> int:
         print("swarmrt eval prediction: give --data, --real and/or --recordings", file=sys.stderr)
         return 2
     methods = classical_methods()
-    windows = collect(args.data, args.real, args.stride)
+    windows = collect(args.data, args.real, args.stride, not args.no_per_scenario)
     try:
         rec_info = _recordings(args, windows) if args.recordings else {}
     except ValueError as e:
@@ -293,9 +338,11 @@ def run(args: argparse.Namespace) -> int:
             eth_dir = None
         else:
             torch.set_num_threads(args.threads)
-            methods.update(load_checkpoint_specs(args.ckpt or shipped_specs() + real_specs()))
+            specs = args.ckpt or shipped_specs() + real_specs()
+            methods.update(load_checkpoint_specs(specs, tuple(args.samplers.split(","))))
 
-    table = _evaluate(windows, methods, args.samples, scene_methods)
+    calibration: dict = {}
+    table = _evaluate(windows, methods, args.samples, scene_methods, calibration)
     if any(k.startswith("eth_ucy/") for k in table):
         table["eth_ucy/avg"] = _average(table)
     _print(table)
@@ -303,10 +350,17 @@ def run(args: argparse.Namespace) -> int:
         from swarmrt.fileio import atomic_write_json
 
         out = {"datasets": table, "protocol": __doc__.strip()}
+        if calibration:
+            out["calibration"] = calibration
         if rec_info:
             out["recordings"] = rec_info
             out["recording_paths"] = [str(p) for p in args.recordings]
         atomic_write_json(args.json, out)
         print(f"wrote {args.json}")
+    if args.calibration_png and calibration:
+        from swarmrt.predictor.calibration import plot
+
+        ds = "swarmrt" if "swarmrt" in calibration else next(iter(calibration))
+        print(f"wrote {plot(calibration[ds], args.calibration_png, f'{ds}: calibration of the samples')}")
     write_html(args, "prediction", table, None, __doc__.strip())  # no figure: one table per dataset
     return 0

@@ -116,9 +116,9 @@ def _from_checkpoint(ckpt: dict, where: str, sampler: str | None = None, name: s
     return model
 
 
-def load_checkpoint_specs(ckpts: list[str]) -> dict:
+def load_checkpoint_specs(ckpts: list[str], samplers: tuple[str, ...] = ("ddim", "ddpm")) -> dict:
     """``NAME=PATH`` specs -> {NAME: predictor}, each with ``params_m`` and its training ``rate``. A refiner
-    checkpoint gives two rows, ``ours-ddim`` and ``ours-ddpm`` (same weights, the two samplers)."""
+    checkpoint gives one row per sampler of ``samplers``, ``ours-ddim`` and ``ours-ddpm`` (same weights)."""
     out = {}
     for spec in ckpts:
         name, sep, path = spec.partition("=")
@@ -126,7 +126,7 @@ def load_checkpoint_specs(ckpts: list[str]) -> dict:
             raise ValueError(f"--ckpt expects NAME=PATH, got {spec!r}")
         ckpt = _load(path)
         if ckpt["kind"] == "refiner":
-            for sampler in ("ddim", "ddpm"):
+            for sampler in samplers:
                 r = _from_checkpoint(ckpt, path, sampler)
                 out[r.name] = r
             continue

@@ -6,8 +6,12 @@ For one present agent-window with prediction ``p (T, 3)`` and truth ``y (T, 3)``
 (``mask`` True), not over windows, so crowded windows weigh more (Social-GAN / STGCNN convention).
 
 Best-of-S (``pred (B, A, S, T, 3)``): per agent, ``minADE = min_s ADE_s`` and ``minFDE = min_s FDE_s``, each
-minimised separately (the sample minimising ADE need not minimise FDE), then the mean over agents. Always
-state the protocol next to a figure: ``protocol(S)`` gives ``"deterministic"`` or ``"best-of-S"``.
+minimised separately (the sample minimising ADE need not minimise FDE), then the mean over agents.
+
+Joint best-of-S (``protocol(S, joint=True)`` = ``"best-of-S-joint"``): one sample index for all agents of a
+window (scene), ``s* = argmin_s mean_a ADE_{a,s}`` (and separately for FDE); each agent then counts its error at
+``s*``, the mean is again over agent-windows. Per agent this is never below the per-agent minimum, so joint >=
+per-agent always; for a single-agent window the two coincide. Always state the protocol next to a figure.
 """
 
 from __future__ import annotations
@@ -48,8 +52,32 @@ def per_agent(pred: np.ndarray, future: np.ndarray, mask: np.ndarray) -> tuple[n
     return _errors(pred, future, mask)
 
 
-def protocol(samples: int = 1) -> str:
-    return "deterministic" if samples <= 1 else f"best-of-{samples}"
+def joint_per_agent(pred: np.ndarray, future: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Joint (scene-level) best-of-S: pred (B, A, S, T, 3), future (B, A, T, 3) [m], mask (B, A) -> per present
+    agent-window ADE and FDE (mask.sum(),) each, at the sample index minimising its window's mean over present
+    agents (module docstring); ``mask`` (row-major) order like :func:`per_agent`."""
+    pred, future, mask = np.asarray(pred, float), np.asarray(future, float), np.asarray(mask, bool)
+    if pred.ndim != 5 or pred.shape[:2] != future.shape[:2] or pred.shape[3:] != future.shape[2:]:
+        raise ValueError(f"pred must be (B, A, S, T, 3) matching future {future.shape}, got {pred.shape}")
+    if mask.shape != future.shape[:2]:
+        raise ValueError(f"mask must be (B, A) = {future.shape[:2]}, got {mask.shape}")
+    fut = np.where(mask[..., None, None], future, 0.0)
+    d = np.linalg.norm(np.where(mask[:, :, None, None, None], pred, 0.0) - fut[:, :, None], axis=-1)
+    if not np.all(np.isfinite(d)):
+        raise ValueError("non-finite prediction or truth for a present agent")
+    out = []
+    n = np.maximum(mask.sum(1), 1)[:, None]  # (B, 1)
+    for e in (d.mean(-1), d[..., -1]):  # (B, A, S)
+        scene = (e * mask[..., None]).sum(1) / n  # (B, S)
+        best = scene.argmin(1)  # (B,)
+        out.append(np.take_along_axis(e, best[:, None, None], 2)[..., 0][mask])
+    return out[0], out[1]
+
+
+def protocol(samples: int = 1, joint: bool = False) -> str:
+    if samples <= 1:
+        return "deterministic"
+    return f"best-of-{samples}" + ("-joint" if joint else "")
 
 
 def summarize(results: Mapping[str, tuple[float, float]], samples: int = 1) -> dict:

@@ -43,7 +43,10 @@ OBS, PRED = 8, 12
 
 class RefinerConfig(ModelConfig):
     """Diffusion core (K, beta_max, clip, predict, width), training (lr, steps, batch, val_every) and sampling
-    (sampler, ddim_steps, eta, samples S). See :mod:`swarmrt.residual.diffusion` for why ``predict="x0"``."""
+    (sampler, ddim_steps, eta, samples S). See :mod:`swarmrt.residual.diffusion` for why ``predict="x0"``.
+    ``aug_rotate``: train on randomly rotated (about z) and x-flipped agents (past, coarse and residual together;
+    without it the net memorises the training headings: docs/PREDICTION.md, "the diffusion forecast as a
+    generative model")."""
 
     K: int = 20
     beta_max: float = 0.8
@@ -60,6 +63,20 @@ class RefinerConfig(ModelConfig):
     samples: int = 8
     seed: int = 0
     num_threads: int = 1
+    aug_rotate: bool = False
+
+
+def rotate_xy(xs: list[torch.Tensor], generator=None) -> list[torch.Tensor]:
+    """Tensors (N, T_i, 3) [m, relative to each agent's last observed point] -> the same with one random
+    rotation about z and a random x flip (p = 0.5) per agent, shared by all tensors of the list."""
+    n = xs[0].shape[0]
+    th = torch.rand(n, generator=generator) * (2 * math.pi)
+    flip = torch.where(torch.rand(n, generator=generator) < 0.5, -1.0, 1.0)
+    c, s = torch.cos(th), torch.sin(th)
+    rot = torch.stack([torch.stack([c * flip, -s], -1), torch.stack([s * flip, c], -1)], -2)  # (N, 2, 2)
+    return [
+        torch.cat([torch.einsum("nij,ntj->nti", rot.to(x.dtype), x[..., :2]), x[..., 2:]], -1) for x in xs
+    ]
 
 
 class Refiner:
@@ -98,31 +115,80 @@ class Refiner:
         local = (coarse - last) / self.scale
         return torch.as_tensor(cond, dtype=torch.float32), torch.as_tensor(local, dtype=torch.float32)
 
-    def correction(
-        self, past: np.ndarray, coarse: np.ndarray, generator=None, batch: int = 4096
+    @property
+    def mean_of(self) -> int:
+        """Samples averaged by ``predict`` (the deterministic row)."""
+        return int(self.cfg.samples)
+
+    @property
+    def samples(self) -> int:
+        """S of the deterministic row's mean (``cfg.samples``); ``methods.n_samples`` gives best-of rows."""
+        return int(self.cfg.samples)
+
+    def draw(
+        self, past: np.ndarray, coarse: np.ndarray, S: int, generator=None, batch: int = 4096
     ) -> np.ndarray:
-        """(N, 8, 3), (N, 12, 3) [m] -> mean correction (N, 12, 3) [m] over S samples."""
-        out = np.zeros_like(coarse)
+        """(N, 8, 3), (N, 12, 3) [m] -> S sampled corrections (N, S, 12, 3) [m]; all S samples of a chunk of
+        ``batch`` agents go through the net as one batch of chunk * S sequences per denoising step."""
+        out = np.zeros((len(past), S, PRED, 3))
         steps = self.cfg.ddim_steps if self.sampler == "ddim" else None
         with torch.inference_mode():
             for i in range(0, len(past), batch):
                 cond, local = self.features(past[i : i + batch], coarse[i : i + batch])
                 z = self.diff.sample(
-                    cond, self.cfg.samples, (PRED, 3), local=local, sampler=self.sampler, steps=steps,
+                    cond, S, (PRED, 3), local=local, sampler=self.sampler, steps=steps,
                     eta=self.cfg.eta, generator=generator or self.generator,
                 )  # fmt: skip
-                out[i : i + batch] = z.mean(1).double().numpy() * self.res_std * self.scale
+                out[i : i + batch] = z.double().numpy() * self.res_std * self.scale
         return out
+
+    def correction(self, past: np.ndarray, coarse: np.ndarray, generator=None) -> np.ndarray:
+        """(N, 8, 3), (N, 12, 3) [m] -> mean correction (N, 12, 3) [m] over S = ``cfg.samples`` samples."""
+        return self.draw(past, coarse, self.cfg.samples, generator).mean(1)
 
     def predict(self, past: np.ndarray, mask: np.ndarray, rate_hz: float | None = None) -> np.ndarray:
         """past (B, A, 8, 3) [m], mask (B, A) -> (B, A, 12, 3) [m], NaN rows for absent agents. ValueError on bad
-        shapes, NaN for a present agent, or another frame rate (checked by the predictor)."""
+        shapes, NaN for a present agent, or another frame rate (checked by the predictor). The deterministic
+        row: coarse + the mean of ``cfg.samples`` sampled corrections."""
         coarse = self.predictor.predict(past, mask, rate_hz)
         mask = np.asarray(mask, bool)
         if mask.any():
             p = np.asarray(past, float)[mask]
             coarse[mask] = coarse[mask] + self.correction(p, coarse[mask])
         return coarse
+
+    def predict_samples(
+        self, past: np.ndarray, mask: np.ndarray, rate_hz: float | None = None, samples: int | None = None
+    ) -> np.ndarray:
+        """Same inputs -> (B, A, S, 12, 3) [m] (S = ``samples``, default ``cfg.samples``): coarse + each sampled
+        correction; NaN for absent agents."""
+        S = int(samples or self.cfg.samples)
+        coarse = self.predictor.predict(past, mask, rate_hz)
+        mask = np.asarray(mask, bool)
+        out = np.repeat(coarse[:, :, None], S, axis=2)
+        if mask.any():
+            p = np.asarray(past, float)[mask]
+            out[mask] = out[mask] + self.draw(p, coarse[mask], S)
+        return out
+
+
+def training_batches(ref: Refiner, past: np.ndarray, coarse: np.ndarray, fut: np.ndarray):
+    """Training agents past (N, 8, 3), coarse, fut (N, 12, 3) [m] -> ``batch(generator) -> (x0 (b, 12, 3),
+    cond (b, 24), local (b, 12, 3))`` float32 of ``cfg.batch`` random agents (rotated/flipped when
+    ``cfg.aug_rotate``: past, coarse and residual together, before normalising)."""
+    last = past[:, -1:, :]
+    rel = [torch.as_tensor(x, dtype=torch.float32) for x in (past - last, coarse - last, fut - coarse)]
+    scale = torch.as_tensor(ref.scale, dtype=torch.float32)
+    res = scale * torch.as_tensor(ref.res_std, dtype=torch.float32)
+
+    def batch(g: torch.Generator):
+        j = torch.randint(0, len(past), (ref.cfg.batch,), generator=g)
+        p, c, d = [x[j] for x in rel]
+        if ref.cfg.aug_rotate:
+            p, c, d = rotate_xy([p, c, d], g)
+        return d / res, (p / scale).reshape(len(j), -1), c / scale
+
+    return batch
 
 
 def _agents(w, predictor: LearnedPredictor):
@@ -141,10 +207,16 @@ def _sha256(path: Path) -> str:
 
 
 def train_refiner(
-    predictor_ckpt, data_dir, out, cfg: RefinerConfig | None = None, progress: bool = True
+    predictor_ckpt,
+    data_dir,
+    out,
+    cfg: RefinerConfig | None = None,
+    progress: bool = True,
+    report: bool = True,
 ) -> dict:
     """Fit the refiner on the train split of ``data_dir`` (model selection on val), report test ADE/FDE [m] of
-    coarse vs refined (deterministic protocol: one prediction per agent), write the checkpoint ``out``."""
+    coarse vs refined (deterministic protocol: one prediction per agent; ``report=False``: skip that report,
+    which samples val and test with both samplers), write the checkpoint ``out``."""
     from tqdm import tqdm
 
     from swarmrt.predictor.train import data_hash
@@ -160,8 +232,7 @@ def train_refiner(
     ref = Refiner(predictor, cfg)
     d = (fut - coarse) / ref.scale
     ref.res_std = np.maximum(d.reshape(-1, 3).std(0), 1e-6)
-    cond, local = ref.features(past, coarse)
-    x0 = torch.as_tensor(d / ref.res_std, dtype=torch.float32)
+    batch_of = training_batches(ref, past, coarse, fut)
     opt = torch.optim.Adam(ref.diff.parameters(), lr=cfg.lr)
     g = torch.Generator().manual_seed(cfg.seed)
     metrics: dict[str, Any] = {"steps": cfg.steps, "train_agents": len(past)}
@@ -171,8 +242,8 @@ def train_refiner(
     try:
         for step in bar:
             ref.diff.train()
-            j = torch.randint(0, len(x0), (cfg.batch,), generator=g)
-            loss = ref.diff.loss(x0[j], cond[j], local[j], generator=g)
+            x0, cond, local = batch_of(g)
+            loss = ref.diff.loss(x0, cond, local, generator=g)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -189,7 +260,7 @@ def train_refiner(
         ref.diff.load_state_dict(best_state)
     ref.diff.eval()
     metrics["train_loss"] = ema
-    for split in ("val", "test"):
+    for split in ("val", "test") if report else ():
         p, c, f = data[split]
         if len(p):
             metrics[f"{split}_ade_coarse"], metrics[f"{split}_fde_coarse"] = _ade_fde(c, f)
@@ -260,6 +331,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=None)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="RefinerConfig field")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument(
+        "--no-report", action="store_true", help="skip the final val/test report of both samplers"
+    )
     a = ap.parse_args(argv)
     values: dict[str, Any] = {"sampler": a.sampler}
     try:
@@ -270,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as e:
         print(f"swarmrt train refiner: {e}", file=sys.stderr)
         return 2
-    metrics = train_refiner(a.predictor, a.data, a.out, cfg, progress=not a.quiet)
+    metrics = train_refiner(a.predictor, a.data, a.out, cfg, progress=not a.quiet, report=not a.no_report)
     print(f"wrote {a.out}")
     for k, v in metrics.items():
         print(f"  {k}: {v:.4f}" if isinstance(v, float) else f"  {k}: {v}")

@@ -39,6 +39,7 @@ class RunRecord:
     wall_s: float = 0.0
     true_pos: np.ndarray | None = None
     true_vel: np.ndarray | None = None
+    forecast: np.ndarray | None = None  # (K, M, N, 3) the whole residual forecast the NMPC used (zeros: none)
 
 
 def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_s: float = 0.0) -> RunRecord:
@@ -52,6 +53,7 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_
     status = np.empty((K, M), dtype=object)
     delta_hat = np.zeros((K, M, 3))
     true_pos, true_vel = np.zeros((K, M, 3)), np.zeros((K, M, 3))
+    forecast = np.zeros((K, M, cfg.nmpc.horizon, 3))
     wall = time.perf_counter()
     for k in range(K):
         states = sim.states()
@@ -71,6 +73,8 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_
             force[k, i], status[k, i] = cmds[i].force, cmds[i].status
             if agents[i].last_delta is not None:
                 delta_hat[k, i] = agents[i].last_delta[0]
+                rows = min(len(agents[i].last_delta), cfg.nmpc.horizon)
+                forecast[k, i, :rows] = agents[i].last_delta[:rows]
             if o.plan is not None:
                 for a in agents:
                     if i in a.neighbours:
@@ -80,4 +84,6 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_
         if progress is not None:
             progress(k)
     wall = time.perf_counter() - wall
-    return RunRecord(t, pos, vel, ref, force, resid, status, delta_hat, agents, wall, true_pos, true_vel)
+    return RunRecord(
+        t, pos, vel, ref, force, resid, status, delta_hat, agents, wall, true_pos, true_vel, forecast
+    )
