@@ -39,7 +39,8 @@ class RunRecord:
     wall_s: float = 0.0
     true_pos: np.ndarray | None = None
     true_vel: np.ndarray | None = None
-    forecast: np.ndarray | None = None  # (K, M, N, 3) the whole residual forecast the NMPC used (zeros: none)
+    # (K, M, N, 3) the forecast the NMPC used, its last row held to the horizon N as the NMPC does (0: none)
+    forecast: np.ndarray | None = None
 
 
 def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_s: float = 0.0) -> RunRecord:
@@ -73,8 +74,8 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_
             force[k, i], status[k, i] = cmds[i].force, cmds[i].status
             if agents[i].last_delta is not None:
                 delta_hat[k, i] = agents[i].last_delta[0]
-                rows = min(len(agents[i].last_delta), cfg.nmpc.horizon)
-                forecast[k, i, :rows] = agents[i].last_delta[:rows]
+                d = agents[i].last_delta[: cfg.nmpc.horizon]
+                forecast[k, i, : len(d)], forecast[k, i, len(d) :] = d, d[-1]  # held, as the NMPC holds it
             if o.plan is not None:
                 for a in agents:
                     if i in a.neighbours:
