@@ -110,7 +110,8 @@ class AgentConfig(_Strict):
         "leader's predicted track offset by its formation slot (docs/PREDICTION.md, 'In the loop')",
     )
     reference_predictor: Literal["oracle", "cv", "ukf", "tcn", "ours", "ours-ddim"] = Field(
-        "ours", description="with reference: predicted, the leader's 12-frame forecast (oracle: its true path)"
+        "ours",
+        description="with reference: predicted, the leader's 12-frame forecast (oracle: its true path)",
     )
     leader: int = Field(0, ge=0, description="with reference: predicted, the UAV the others follow")
     residual: ResidualName = Field(
