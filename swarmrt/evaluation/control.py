@@ -124,7 +124,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         type=Path,
         default=None,
         metavar="F",
-        help="append each trial to this JSON-lines file as it completes (python -m swarmrt.evaluation.paired "
+        help="append each trial to this JSON-lines file as it completes (python -m swarmrt.evaluation.paired_merge "
         "builds the rows of the seeds every method finished)",
     )
 

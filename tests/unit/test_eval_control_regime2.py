@@ -41,7 +41,7 @@ def test_downwash_cross_regime2_writes_the_paired_keys(tmp_path):
     assert len({t["pairing_key"] for t in trials}) == 2  # and the seeds differ
     assert all(t["pass_ticks"] > 0 for t in trials)
     # the partial file has every trial; the rows rebuilt from it are the JSON's
-    from swarmrt.evaluation.paired import merge
+    from swarmrt.evaluation.paired_merge import merge
 
     assert len(part.read_text().splitlines()) == 4
     again = {r["method"]: r for r in merge([str(part)], [])["rows"]}

@@ -159,7 +159,7 @@ def test_targets_pick_the_best_observer_and_judge_each_goal():
 
 
 def test_complete_seeds_keeps_the_seeds_every_method_flew():
-    from swarmrt.evaluation.paired import complete_seeds
+    from swarmrt.evaluation.paired_merge import complete_seeds
 
     t = [{"scenario": "S", "regime": "r", "method": m, "seed": s} for m, s in
          [("a", 0), ("b", 0), ("a", 1), ("b", 1), ("a", 2)]]  # fmt: skip
