@@ -32,6 +32,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 SCHEMA_VERSION = 1
 MAX_PAYLOAD_BYTES = 64 * 1024
 """Default cap on a payload's size before it is parsed (bytes)."""
+MAX_STR_BYTES = 60_000
+"""Cap on any string in a payload (bytes; the decoder's). The longest string field is ``ConfigDigest.flat``, the
+whole flattened run config: 4.8 kB on 2026-12-21, when a 4096 cap made every ConfigDigest undecodable and the
+config gate refuse every process. :data:`MAX_PAYLOAD_BYTES` still bounds the sum."""
 MAX_ARRAY_SAMPLES = 256
 """Hard schema cap on the length of any sample array (e.g. ``PlanBroadcast.pos``, ``T <= 256``)."""
 
@@ -183,7 +187,7 @@ def unpack(
             data,
             raw=False,
             strict_map_key=True,
-            max_str_len=4096,
+            max_str_len=MAX_STR_BYTES,
             max_bin_len=0,
             max_ext_len=0,
             max_array_len=max(max_samples, MAX_ARRAY_SAMPLES) + 1,

@@ -14,6 +14,7 @@ from pydantic import Field, model_validator
 
 from bus_schemas.base import (
     MAX_ARRAY_SAMPLES,
+    MAX_STR_BYTES,
     FiniteFloat,
     Header,
     Message,
@@ -205,7 +206,7 @@ class ConfigDigest(Message):
 
     name: Annotated[str, Field(min_length=1, max_length=64)]
     fingerprint: Annotated[str, Field(min_length=1, max_length=64)]
-    flat: Annotated[str, Field(max_length=60000)] = "{}"
+    flat: Annotated[str, Field(max_length=MAX_STR_BYTES)] = "{}"
 
 
 OptMs = NonNegFloat | None

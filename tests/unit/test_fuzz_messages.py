@@ -23,7 +23,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bus_schemas import ALL_MESSAGES, MAX_ARRAY_SAMPLES, SCHEMA_VERSION, DecodeError, Message, pack, unpack
+from bus_schemas import (
+    ALL_MESSAGES,
+    MAX_ARRAY_SAMPLES,
+    MAX_STR_BYTES,
+    SCHEMA_VERSION,
+    DecodeError,
+    Message,
+    pack,
+    unpack,
+)
 
 FUZZ = settings(
     max_examples=int(os.environ.get("SWARMRT_FUZZ", "0")) or 40
@@ -97,7 +106,7 @@ def _sane(x, where: str) -> None:
     if isinstance(x, float):
         assert math.isfinite(x), f"{where}: {x}"
     elif isinstance(x, str):
-        assert len(x) <= 4096, where
+        assert len(x.encode()) <= MAX_STR_BYTES, where
     elif isinstance(x, (list, tuple)):
         assert len(x) <= MAX_ARRAY_SAMPLES, f"{where}: {len(x)} items"
         for i, v in enumerate(x):
