@@ -139,9 +139,15 @@ class TickedVehicle:
     def link_up(self) -> bool | None:
         return self.mv.link_up()
 
-    def close(self) -> None:
+    def finish(self) -> None:
+        """The agent's run is over (done or stopped): no stall hold from now on. The agent stops commanding,
+        so its autopilot's own offboard-loss failsafe holds the vehicle, and nothing is sent after the agent's
+        final report (whose setpoint counts the autopilot's must equal)."""
         self._closed.set()
         self._agent_sent.set()
+
+    def close(self) -> None:
+        self.finish()
         if self._keepalive is not None:
             self._keepalive.join(1.0)
         self.clock.close()

@@ -178,6 +178,9 @@ class AgentProcess:
             if state.k % self.cfg.agent.status_every == 0:
                 status_pub.put(self._status(state, subs))
         why = "run done" if done else "stop requested"
+        finish = getattr(veh, "finish", None)  # MAVLink (agents.mavlink_run): no stall hold after the run
+        if finish is not None:
+            finish()
         log.info("%s after %d ticks; %d skipped states, %d solver fallbacks, %d stale-neighbour ticks",
                  why, len(a.tick_ms), veh.stats.skipped, a.ctrl.stats.failures,
                  a.ctrl.stats.stale_neighbours)  # fmt: skip

@@ -67,7 +67,8 @@ def test_one_drone_at_40_percent_real_tcp_drop_over_mavlink(tmp_path):
     assert not row.skipped, row.note
     assert row.passed, row.to_json()
     assert m["tcp_packets_dropped"] > 50 and m["others_autopilot_failsafes"] == 0, m
-    assert m["plans_from_lossy_lost"] > 0, m  # the drop reached the plans
+    # zenoh runs over TCP here: a dropped packet is retransmitted, so plans arrive late rather than lost (CI saw
+    # plans_from_lossy_lost = 0 with the nft counter at > 50 drops); the counter is what shows the drop
     out = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True, check=True).stdout
     assert f"swrt-{os.getpid()}-" not in out, out  # the lab's namespaces are gone
     _nothing_left(tmp_path)

@@ -107,7 +107,16 @@ def test_multiple_swaps_and_validation() -> None:
 def test_registry() -> None:
     for name in ("triangle-hover", "triangle-circle", "triangle-swap"):
         assert name in SCENARIOS
+    from swarmrt.scenarios.leader import REPLAYS, real_data_dir
+
+    replay_data = (real_data_dir() / next(iter(REPLAYS.values())).path).is_file()
     for name, factory in SCENARIOS.items():
+        if (
+            name == "triangle-replay" and not replay_data
+        ):  # a real recording, absent in CI (tests/unit/test_follow.py)
+            with pytest.raises(ValueError, match="not found"):
+                factory()
+            continue
         sc = factory()
         x0 = sc.x0()
         assert x0.shape == (sc.n_uav, 6) and sc.name == name and sc.duration > 0
