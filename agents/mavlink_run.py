@@ -27,11 +27,17 @@ feed-forward included, for ``COM_OF_LOSS_T`` (1 s) before its failsafe: measured
 a last setpoint of a catching-up plan took its UAV from 1.4 to 6.3 m/s and within 0.31 m of a neighbour, and
 PX4 then latched in Hold (1.67 m past its hold point) for the rest of the run. So once the agent has sent
 nothing for :data:`HOLD_AFTER_S` while its autopilot still talks (a position younger than :data:`STALE_S`), the
-vehicle's thread streams a hold setpoint (its position at that moment, zero velocity and acceleration) at
-20 Hz until the agent sends again (logged, counted in ``stall_holds``, the vehicle's largest distance from a
-hold point in ``stall_hold_worst_m``, from its autopilot's LOCAL_POSITION_NED): the autopilot stays in OFFBOARD /
-GUIDED, brakes at once and the agent takes over again where it stopped. A dead agent's thread is dead too, and
-a silent autopilot gets nothing: both fail safe as before.
+vehicle's thread streams a braking setpoint at 20 Hz until the agent sends again: :func:`brake_setpoint`, a
+stop at :data:`BRAKE_ACC` along the velocity it had (position, velocity and acceleration of the ramp), then
+its stopping point with zero velocity. Logged; counted in ``stall_holds``; ``stall_hold_worst_m`` is the
+vehicle's largest distance from that braking path and hold point, ``stall_hold_travel_m`` its largest
+distance from where the hold began (both from its autopilot's LOCAL_POSITION_NED). The autopilot stays in
+OFFBOARD / GUIDED, brakes at once and the agent takes over again where it stopped. Why a ramp and not a
+position step at the hold's start: measured over the 40 % lossy zenoh link (``swarmrt eval faults --only
+mavlink-net``), a step demanded at 2.3 m/s was flown by the PX4-like cascade 0.72 m past the point, then
+0.35 m back the other way (its velocity integrator), 0.85-1.59 m from the point over a run; a ramp with
+feed-forward the cascade follows without lag. A dead agent's thread is dead too, and a silent autopilot gets
+nothing: both fail safe as before.
 """
 
 from __future__ import annotations
@@ -60,16 +66,64 @@ HOLD_AFTER_S = (
 )
 
 
-def _hold_setpoint(pos: np.ndarray) -> Setpoint:
+BRAKE_ACC = 4.0  # [m/s^2] the stall hold's deceleration (PX4's MPC_ACC_HOR_MAX default is 5)
+LEAD_S = 0.3  # a setpoint's position at most max_speed * this [s] from the vehicle's
+
+
+def limit_setpoint(sp: Setpoint, pos: np.ndarray, vel: np.ndarray, v_max: float) -> Setpoint:
+    """``sp`` as sent to an autopilot no faster than ``v_max`` [m/s], from the vehicle at ``pos``, ``vel`` (3,)
+    world ENU: the velocity feed-forward scaled to ``v_max``; the acceleration feed-forward's component along
+    the vehicle's velocity cut while the vehicle flies at 0.9 ``v_max`` or more (a setpoint's acceleration is
+    flown until the next one: a stale one speeds the vehicle past its velocity setpoint by about a / Kv);
+    the position at most ``v_max * LEAD_S`` from the vehicle's (the cascade adds Kp times that lead to the
+    velocity). Measured without it over a 40 % lossy zenoh link (``swarmrt eval faults --only mavlink-net``):
+    a UAV catching up on its reference flew 8-9 m/s and passed a neighbour 0.29 m apart."""
+    v, a, p = np.asarray(sp.vel, float), np.asarray(sp.acc, float), np.asarray(sp.pos, float)
+    speed = float(np.linalg.norm(v))
+    if speed > v_max:
+        v = v * (v_max / speed)
+    now = float(np.linalg.norm(vel))
+    if now >= 0.9 * v_max:
+        u = np.asarray(vel, float) / now
+        push = float(a @ u)
+        if push > 0.0:
+            a = a - push * u
+    lead, reach = p - pos, v_max * LEAD_S
+    dist = float(np.linalg.norm(lead))
+    if dist > reach:
+        p = pos + lead * (reach / dist)
+    if v is sp.vel and a is sp.acc and p is sp.pos:
+        return sp
+    return Setpoint(sp.k, sp.t, sp.force, a, p, v, sp.plan, sp.status, sp.solve_ms)
+
+
+def _hold_setpoint(pos: np.ndarray, vel=None, acc=None, status: str = "startup") -> Setpoint:
     z3 = np.zeros(3)
-    return Setpoint(-1, 0.0, z3, z3, np.asarray(pos, float), z3, np.full((1, 6), np.nan), "startup", 0.0)
+    v, a = (z3 if x is None else np.asarray(x, float) for x in (vel, acc))
+    return Setpoint(-1, 0.0, z3, a, np.asarray(pos, float), v, np.full((1, 6), np.nan), status, 0.0)
+
+
+def brake_setpoint(p0: np.ndarray, v0: np.ndarray, t: float, acc: float = BRAKE_ACC) -> Setpoint:
+    """The stall hold's setpoint ``t`` [s] after it began at position ``p0`` (3,) [m] and velocity ``v0`` (3,)
+    [m/s]: a constant deceleration ``acc`` [m/s^2] along ``v0`` to the stopping point ``p0 + v0 |v0| / (2
+    acc)``, reached at ``|v0| / acc``, held from then on (zero velocity and acceleration)."""
+    p0, v0 = np.asarray(p0, float), np.asarray(v0, float)
+    speed = float(np.linalg.norm(v0))
+    t_stop = speed / acc
+    if speed < 1e-6 or t >= t_stop:
+        return _hold_setpoint(p0 + v0 * t_stop / 2.0, status="stall-hold")
+    u = v0 / speed
+    pos = p0 + v0 * t - 0.5 * acc * t * t * u
+    return _hold_setpoint(pos, v0 - acc * t * u, -acc * u, status="stall-hold")
 
 
 class TickedVehicle:
     """``mv`` on the swarm clock of ``swarm`` on ``bus`` (see the module docstring)."""
 
-    def __init__(self, mv: MavlinkVehicle, bus: Bus, swarm: str) -> None:
+    def __init__(self, mv: MavlinkVehicle, bus: Bus, swarm: str, max_speed: float = 4.0) -> None:
         self.mv = mv
+        self.max_speed = float(max_speed)  # [m/s] limit_setpoint's v_max
+        self.speed_limited = 0  # setpoints limit_setpoint changed
         self.stats = mv.stats
         self.clock = bus.subscribe(keys.clock(swarm), SimClock, capacity=8)
         self._last: VehicleState | None = None
@@ -79,7 +133,8 @@ class TickedVehicle:
         self._closed = threading.Event()
         self._last_send = time.monotonic()
         self.stall_holds = 0  # stall-guard episodes (module docstring)
-        self.stall_hold_worst_m = 0.0  # the vehicle's largest distance from a stall hold's point [m]
+        self.stall_hold_worst_m = 0.0  # the vehicle's largest distance from a stall hold's path / point [m]
+        self.stall_hold_travel_m = 0.0  # ... and from where a stall hold began [m]
         self._sent = 0  # the agent's own setpoints (the keep-alive's are in mv.stats.setpoints only)
         self._sent_t: tuple[float, float] | None = None  # monotonic time of the first and the newest
 
@@ -103,6 +158,11 @@ class TickedVehicle:
         self._last_send = time.monotonic()
         self._agent_sent.set()
         n = self.mv.stats.setpoints
+        s = self._last
+        if s is not None:
+            limited = limit_setpoint(setpoint, s.pos, s.vel, self.max_speed)
+            self.speed_limited += limited is not setpoint
+            setpoint = limited
         self.mv.send(setpoint)
         if self.mv.stats.setpoints > n:
             now = time.monotonic()
@@ -120,7 +180,8 @@ class TickedVehicle:
         out |= {"setpoints": float(self._sent), "setpoints_total": float(st.setpoints),
                 "setpoint_hz": (self._sent - 1) / (t1 - t0) if t1 > t0 else 0.0,
                 "states": float(st.states), "skipped": float(st.skipped), "stall_holds": float(self.stall_holds),
-                "stall_hold_worst_m": self.stall_hold_worst_m,
+                "stall_hold_worst_m": self.stall_hold_worst_m, "stall_hold_travel_m": self.stall_hold_travel_m,
+                "speed_limited": float(self.speed_limited),
                 "decode_errors": float(st.decode_errors)}  # fmt: skip
         sg = self.mv.conn.mav.signing
         if sg.secret_key is not None:  # MAVLink 2 signing: what the agent refused
@@ -220,22 +281,29 @@ class TickedVehicle:
         """The start-up keep-alive (``sp`` at 20 Hz until the agent's first setpoint), then the stall guard."""
         while not self._agent_sent.wait(KEEPALIVE_S):
             self.mv.send(sp)
-        mv, hold = self.mv, None
+        mv, hold, path = self.mv, None, None  # hold: (start time, p0, v0); path: the setpoint last sent
         while not self._closed.wait(KEEPALIVE_S):
-            quiet, here = time.monotonic() - self._last_send, mv.position()
-            if quiet < HOLD_AFTER_S or mv.position_age() > STALE_S or here is None:
+            now = time.monotonic()
+            quiet, here, vel = now - self._last_send, mv.position(), mv.velocity()
+            if quiet < HOLD_AFTER_S or mv.position_age() > STALE_S or here is None or vel is None:
                 if hold is not None and quiet < HOLD_AFTER_S:
-                    log.info("sys%d: the agent commands again: stall hold ended (worst %.2f m from its hold point)",
-                             mv.sysid, self.stall_hold_worst_m)  # fmt: skip
+                    log.info("sys%d: the agent commands again: stall hold ended (worst %.2f m from its braking "
+                             "path, %.2f m from where it began)", mv.sysid, self.stall_hold_worst_m,
+                             self.stall_hold_travel_m)  # fmt: skip
                     hold = None
                 continue
             if hold is None:
-                hold = _hold_setpoint(here)
+                hold, path = (now, here, vel), None
                 self.stall_holds += 1
-                log.warning("sys%d: no setpoint from the agent for %.2f s while the autopilot talks: holding the "
-                            "vehicle at %s m", mv.sysid, quiet, np.round(here, 2).tolist())  # fmt: skip
-            self.stall_hold_worst_m = max(self.stall_hold_worst_m, float(np.linalg.norm(here - hold.pos)))
-            mv.send(hold)
+                stop = brake_setpoint(here, vel, np.inf).pos
+                log.warning("sys%d: no setpoint from the agent for %.2f s while the autopilot talks: braking from "
+                            "%.1f m/s at %s m to hold at %s m", mv.sysid, quiet, float(np.linalg.norm(vel)),
+                            np.round(here, 2).tolist(), np.round(stop, 2).tolist())  # fmt: skip
+            if path is not None:  # the position that setpoint asked for, against the newest one
+                self.stall_hold_worst_m = max(self.stall_hold_worst_m, float(np.linalg.norm(here - path.pos)))
+            self.stall_hold_travel_m = max(self.stall_hold_travel_m, float(np.linalg.norm(here - hold[1])))
+            path = brake_setpoint(hold[1], hold[2], now - hold[0])
+            mv.send(path)
 
 
 def for_run(bus: Bus, cfg: RunConfig, uav: int, url: str | None = None, home=None) -> TickedVehicle:
@@ -259,7 +327,7 @@ def for_run(bus: Bus, cfg: RunConfig, uav: int, url: str | None = None, home=Non
         signing_key=read_key(v.key_file(uav)) if v.signing_key_file else None,
         set_params={**v.params, **({"GUID_TIMEOUT": v.guid_timeout_s} if guided_timeout else {})},
     )
-    tv = TickedVehicle(mv, bus, cfg.swarm)
+    tv = TickedVehicle(mv, bus, cfg.swarm, max_speed=v.max_speed_mps)
     try:
         tv.fly_to_start(x0[uav, :3], cfg.sim.startup_timeout_s)
     except BaseException:

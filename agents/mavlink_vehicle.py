@@ -224,6 +224,9 @@ class MavlinkVehicle(MavlinkLink):
         self._link_was_up = up
         return up
 
+    def finish(self) -> None:
+        """Nothing of its own to stop (:meth:`agents.vehicle.Vehicle.finish`)."""
+
     def close(self) -> None:
         if not self._stop.is_set():
             self._stop.set()
@@ -260,6 +263,11 @@ class MavlinkVehicle(MavlinkLink):
             return None
         m = lp[1]
         return self.origin + ned_to_enu(np.array([m.x, m.y, m.z]))
+
+    def velocity(self) -> np.ndarray | None:
+        """The newest velocity (3,) world ENU [m/s], as :meth:`position` (None before the first)."""
+        lp = self._newest.get("LOCAL_POSITION_NED")
+        return None if lp is None else ned_to_enu(np.array([lp[1].vx, lp[1].vy, lp[1].vz]))
 
     @property
     def has_position(self) -> bool:

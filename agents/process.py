@@ -178,9 +178,7 @@ class AgentProcess:
             if state.k % self.cfg.agent.status_every == 0:
                 status_pub.put(self._status(state, subs))
         why = "run done" if done else "stop requested"
-        finish = getattr(veh, "finish", None)  # MAVLink (agents.mavlink_run): no stall hold after the run
-        if finish is not None:
-            finish()
+        veh.finish()  # MAVLink (agents.mavlink_run): no stall hold after the run
         log.info("%s after %d ticks; %d skipped states, %d solver fallbacks, %d stale-neighbour ticks",
                  why, len(a.tick_ms), veh.stats.skipped, a.ctrl.stats.failures,
                  a.ctrl.stats.stale_neighbours)  # fmt: skip
@@ -188,6 +186,8 @@ class AgentProcess:
         report_pub.put(self._report(subs))
         time.sleep(0.1)
         self._commanding(False)
+        if self._cmd_token is not None:
+            self._cmd_token.close()
         ready.undeclare()
         conf.close()
         self._clock.close()
@@ -225,11 +225,9 @@ class AgentProcess:
     def _commanding(self, on: bool) -> None:
         """Declare (on) or undeclare our ``alive/commanding/uav<i>`` token: neighbours avoid a UAV whose
         token went as held where it stopped (:meth:`_gone`), as for a dead agent."""
-        if on and self._cmd_token is None:
-            self._cmd_token = self.bus.declare_token(keys.alive(self.swarm, "commanding", f"uav{self.uav}"))
-        elif not on and self._cmd_token is not None:
-            self._cmd_token.undeclare()
-            self._cmd_token = None
+        if self._cmd_token is None:
+            self._cmd_token = self.bus.token_switch(keys.alive(self.swarm, "commanding", f"uav{self.uav}"))
+        self._cmd_token.set(on)  # never waits on the network (TokenSwitch: a congested peer held it 22 s)
 
     @staticmethod
     def _where(state: VehicleState | None) -> tuple[float, np.ndarray]:

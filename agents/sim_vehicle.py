@@ -84,6 +84,9 @@ class SimBusVehicle:
     def arm(self, armed: bool) -> bool:
         return True
 
+    def finish(self) -> None:
+        """Nothing of its own to stop (:meth:`agents.vehicle.Vehicle.finish`)."""
+
     def close(self) -> None:
         if not self._closed:
             self._closed = True

@@ -116,6 +116,11 @@ class Vehicle(Protocol):
         relies on ``agent.vehicle_lost_after_s`` without a state alone)."""
         ...
 
+    def finish(self) -> None:
+        """The agent's run is over: the vehicle sends nothing of its own from now on (a MAVLink vehicle's stall
+        hold, :mod:`agents.mavlink_run`); a simulated vehicle has nothing to stop. Idempotent."""
+        ...
+
     def close(self) -> None:
         """Release the vehicle's resources (subscriptions, links); idempotent."""
         ...

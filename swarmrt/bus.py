@@ -61,6 +61,16 @@ class BusConfig(BaseModel):
     the supervisor of a 3-UAV loopback run (a tick's burst of express messages outran 2 batches whenever the
     transmit thread was not scheduled within 1 ms); with 8 batches and 5 ms none were lost. A congested link
     still costs a put at most ``drop_wait_us``, never a stall.
+
+    ``block_close_us``: the longest a ``BLOCK`` message (a declaration, a liveliness token, a final report,
+    an EStop) waits for a free batch on one peer's link before zenoh closes that link (the peer reconnects);
+    zenoh's default is 5 s. zenoh sends declarations to a new or returning peer under its routing lock
+    (zenoh issue #2581), so while one waits on a congested link the whole session stops routing, healthy
+    peers' samples included. Measured with one agent's zenoh packets at 40 % drop (``swarmrt eval faults
+    --only mavlink-net``, 1 run in 4 with the default): a healthy agent received no swarm clock for 22 s while
+    the lossy agent kept reconnecting. 1 s bounds each such stall to one the agents ride out (a stall hold,
+    then a vehicle-lost hold, then commanding again); 200 ms, measured the same way, also closed a healthy
+    loopback link (the sim's to the supervisor) while the 2-core box was busy, and the run lost its end.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -73,6 +83,7 @@ class BusConfig(BaseModel):
     lease_ms: int | None = Field(None, gt=0)
     tx_batches: int = Field(8, ge=1, le=64)
     drop_wait_us: int = Field(5000, ge=0, le=1_000_000)
+    block_close_us: int = Field(1_000_000, ge=1000, le=60_000_000)
 
     def to_zenoh(self) -> zenoh.Config:
         """The ``zenoh.Config`` this describes."""
@@ -100,6 +111,9 @@ class BusConfig(BaseModel):
             cfg.insert_json5(f"transport/link/tx/queue/size/{prio}", str(self.tx_batches))
         cfg.insert_json5(
             "transport/link/tx/queue/congestion_control/drop/wait_before_drop", str(self.drop_wait_us)
+        )
+        cfg.insert_json5(
+            "transport/link/tx/queue/congestion_control/block/wait_before_close", str(self.block_close_us)
         )
         return cfg
 
@@ -438,6 +452,62 @@ class Bus:
         """Liveliness token on ``key`` (see ``bus_schemas.keys.alive``); lives until undeclared or closed."""
         return self.session.liveliness().declare_token(key)
 
+    def token_switch(self, key: str) -> TokenSwitch:
+        """A liveliness token on ``key`` switched on and off without blocking the caller (:class:`TokenSwitch`)."""
+        return TokenSwitch(self, key)
+
     def liveliness(self, pattern: str, *, capacity: int = 256) -> Liveliness:
         """Live tokens matching ``pattern`` (e.g. ``keys.all_alive(swarm)``)."""
         return Liveliness(self.session, pattern, capacity)
+
+
+class TokenSwitch:
+    """A liveliness token on one key, declared while switched on, that a control loop switches without waiting.
+
+    zenoh sends a token's declaration and undeclaration with blocking congestion control, to every peer in
+    turn: one peer behind a congested link (a full transmit queue, its TCP in retransmission back-off) holds
+    the call until that link drains. Measured in ``swarmrt eval faults --only mavlink-net`` (one agent's
+    zenoh packets at 40 % drop): a healthy agent whose vehicle link hiccupped undeclared its ``commanding``
+    token from its control loop, which then sat in that call for 22 s, until the lossy agent was stopped, its
+    vehicle held by the stall guard the whole time. Here :meth:`set` only records the wanted state; a daemon
+    thread declares or undeclares until it matches. :meth:`close` switches off and waits ``timeout_s`` at most.
+    """
+
+    def __init__(self, bus: Bus, key: str) -> None:
+        self._bus, self.key = bus, key
+        self._want, self._token = False, None
+        self._cv = threading.Condition()
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name=f"token:{key}", daemon=True)
+        self._thread.start()
+
+    @property
+    def on(self) -> bool:
+        """The state last asked for (the declaration itself may still be on its way)."""
+        return self._want
+
+    def set(self, on: bool) -> None:
+        """Ask for the token declared (``on``) or undeclared; returns at once."""
+        with self._cv:
+            self._want = bool(on)
+            self._cv.notify()
+
+    def _run(self) -> None:
+        while True:
+            with self._cv:
+                self._cv.wait_for(lambda: self._closed or self._want != (self._token is not None))
+                want, closed = self._want and not self._closed, self._closed
+            if want and self._token is None:
+                self._token = self._bus.declare_token(self.key)
+            elif not want and self._token is not None:
+                self._token.undeclare()
+                self._token = None
+            if closed and self._token is None:
+                return
+
+    def close(self, timeout_s: float = 1.0) -> None:
+        """Switch off for good; waits up to ``timeout_s`` for the undeclaration (the session's close ends it)."""
+        with self._cv:
+            self._closed = True
+            self._cv.notify()
+        self._thread.join(timeout_s)

@@ -25,6 +25,18 @@ def _nothing_left(tmp_path) -> None:
     assert not run_pids(str(tmp_path)), run_pids(str(tmp_path))
 
 
+def _diagnosis(row, run) -> str:
+    """What a failed row shows: its note, every measured number on a line of its own, and the warnings of the
+    run's logs (pytest's one-line dict repr cut the measured numbers a CI failure needed)."""
+    lines = [row.note, *(f"  {k} = {v}" for k, v in sorted(row.measured.items()))]
+    for log in sorted((run / "logs").glob("*.log")) if (run / "logs").is_dir() else []:
+        warn = [
+            ln for ln in log.read_text(errors="replace").splitlines() if " WARNING " in ln or " ERROR " in ln
+        ]
+        lines += [f"{log.name}: {len(warn)} warnings/errors", *warn[-12:]]
+    return "\n".join(lines)
+
+
 def test_the_groups_are_registered():
     assert {"mavlink-net", "mavlink-bus"} <= set(GROUPS)
 
@@ -65,7 +77,7 @@ def test_one_drone_at_40_percent_real_tcp_drop_over_mavlink(tmp_path):
     row = netdrop_row(True, tmp_path)
     m = row.measured
     assert not row.skipped, row.note
-    assert row.passed, row.to_json()
+    assert row.passed, _diagnosis(row, tmp_path / "mavlink-netdrop-40")
     assert m["tcp_packets_dropped"] > 50 and m["others_autopilot_failsafes"] == 0, m
     # zenoh runs over TCP here: a dropped packet is retransmitted, so plans arrive late rather than lost (CI saw
     # plans_from_lossy_lost = 0 with the nft counter at > 50 drops); the counter is what shows the drop

@@ -3,8 +3,12 @@ when their ``commanding`` token goes after it was seen (the neighbour's vehicle 
 makes a neighbour gone (it flies its slot, agents/inbox.py). And an agent declares that token while it
 commands and drops it when it stops."""
 
+import threading
+import time
+
 from agents.process import AgentProcess
 from bus_schemas import keys
+from swarmrt.bus import TokenSwitch
 
 SW = "t"
 
@@ -32,6 +36,16 @@ class FakeBus:
     def declare_token(self, key):
         self.declared.add(key)
         return FakeToken(self, key)
+
+    def token_switch(self, key):
+        return TokenSwitch(self, key)
+
+
+def _until(cond, timeout_s: float = 2.0) -> bool:
+    end = time.monotonic() + timeout_s
+    while not cond() and time.monotonic() < end:
+        time.sleep(0.005)
+    return cond()
 
 
 def _proc(neighbours=(1, 2)) -> AgentProcess:
@@ -63,9 +77,38 @@ def test_the_agent_holds_its_commanding_token_only_while_commanding():
     mine = keys.alive(SW, "commanding", "uav0")
     p._commanding(True)
     p._commanding(True)  # idempotent
-    assert p.bus.declared == {mine}
+    assert _until(lambda: p.bus.declared == {mine})
     p._commanding(False)
-    assert p.bus.declared == set()
+    assert _until(lambda: p.bus.declared == set())
     p._commanding(False)
     p._commanding(True)
-    assert p.bus.declared == {mine}
+    assert _until(lambda: p.bus.declared == {mine})
+    p._cmd_token.close()
+    assert _until(lambda: p.bus.declared == set())  # closing undeclares
+
+
+class StuckBus(FakeBus):
+    """A session whose declarations wait on a congested peer (zenoh's blocking declarations)."""
+
+    def __init__(self):
+        super().__init__()
+        self.release = threading.Event()
+
+    def declare_token(self, key):
+        self.release.wait(5.0)
+        return super().declare_token(key)
+
+
+def test_switching_the_token_never_waits_on_the_network():
+    bus = StuckBus()
+    sw = TokenSwitch(bus, "t/alive/commanding/uav0")
+    t0 = time.monotonic()
+    for on in (True, False, True):
+        sw.set(on)
+    assert time.monotonic() - t0 < 0.05 and sw.on  # the control loop goes on at once
+    assert bus.declared == set()  # still stuck in the declaration
+    bus.release.set()
+    assert _until(lambda: bus.declared == {"t/alive/commanding/uav0"})
+    sw.set(False)
+    assert _until(lambda: bus.declared == set())
+    sw.close()

@@ -15,7 +15,8 @@
   clients with the ground config, the agents with the drone config; ``deploy/configs/lab_wifi.yaml``) with
   ``vehicle.backend: mavlink``; the router SIGKILLed at ~4 s of ticks and restarted 3 s later. The agents lose
   the swarm clock, so they stop commanding; every UAV must be held within 0.5 m, by its agent's stall hold
-  (:mod:`agents.mavlink_run`: the agent alive, its autopilot talking; ``stall_hold_worst_m`` in its report) or
+  (:mod:`agents.mavlink_run`: the agent alive, its autopilot talking; ``stall_hold_worst_m``, from its braking
+  path and hold point, in its report, with ``stall_hold_travel_m``) or
   by its autopilot's offboard-loss failsafe (the autopilot's own truth in the sim's report); ticks recorded
   after the outage, the gap marked (the bus row's criterion, where the sim's failsafe holds); and no refused
   setpoint or mode request (agents' and autopilots' counters, ``vehicle.per_uav``).
@@ -25,7 +26,9 @@
   the lossy agent (plans, the swarm clock, statuses), while its MAVLink link to its autopilot (UDP, across the
   same veth: ``vehicle.companion_hosts``) stays clean, as a companion's wire to its flight controller would.
   The bus row's criterion over the other UAVs (:func:`.netdrop.passes`: deadline misses < 1 %, formation
-  RMSE of their pairs <= 0.05 m, their min separation >= d_min), and over MAVLink: the others' autopilots
+  RMSE of their pairs <= 0.05 m, their min separation >= d_min), the whole swarm's min separation >= d_min
+  (the lossy UAV flies blind of its neighbours: it once passed one 0.29 m apart at 9 m/s before
+  :func:`agents.mavlink_run.limit_setpoint`), and over MAVLink: the others' autopilots
   never fail safe, the lossy UAV is held within 0.5 m whenever it is (its agent's stall holds, from its final
   report where that arrived; its autopilot's failsafe, its own truth), no autopilot refuses a setpoint or mode request, and
   the rule dropped packets (its nft counter). Skipped without root and nftables.
@@ -166,6 +169,8 @@ def router_outage_row(quick: bool, work: Path) -> FaultRow:
         "backend_mavlink": int((m.get("vehicle") or {}).get("backend") == "mavlink"),
         "uavs_held": sum(held), "uavs_stall_held": sum(a.get("stall_holds", 0) > 0 for a in ag),
         "worst_drift_m": max(drift) if drift else None,
+        "stall_hold_travel_m": max((a.get("stall_hold_travel_m", 0.0) for a in ag if a.get("stall_holds", 0) > 0),
+                                   default=None),
         "agent_rejections": sum(a.get("rejections", 0) for a in ag),
         "autopilot_rejected": sum(a.get("setpoints_rejected", 0) + a.get("modes_rejected", 0) for a in ap),
         "agents_reporting": len([a for a in ag if a]),
@@ -209,9 +214,10 @@ def netdrop_row(quick: bool, work: Path) -> FaultRow:
     crit = (f"UAV 2's agent alone in a network namespace whose veth drops {DROP_PERCENT} % of the TCP (zenoh) "
             "packets each way (nftables numgen random), its MAVLink link (UDP) clean; over the other UAVs: "
             f"deadline-miss rate < {MISS_RATE_MAX:g}, formation RMSE of their pairs (t >= {WARMUP_S:g} s) <= "
-            f"{FORMATION_RMSE_MAX:g} m, their min separation >= d_min (the bus row's); no failsafe of their "
-            f"autopilots; the lossy UAV held within {HOLD_M} m where held (stall holds, failsafe); nothing "
-            "refused; packets dropped (the rule's counter)")  # fmt: skip
+            f"{FORMATION_RMSE_MAX:g} m, their min separation >= d_min (the bus row's) and the whole swarm's too; "
+            "no failsafe of their "
+            f"autopilots; the lossy UAV held within {HOLD_M} m where held (a stall hold: of its braking path "
+            "and hold point, its travel reported; a failsafe: of its point); nothing refused; packets dropped (the rule's counter)")  # fmt: skip
     why = netns_unavailable()
     if why is not None:
         return skipped_row(fault, redo_command(GROUP, quick), crit, why)
@@ -237,6 +243,7 @@ def netdrop_row(quick: bool, work: Path) -> FaultRow:
     _, ap = vehicle_counters(m)
     lossy_ag = (m.get("vehicle") or {}).get("per_uav", {}).get(f"uav{lossy}", {}).get("agent", {})
     got |= {"lossy_stall_holds": lossy_ag.get("stall_holds"), "lossy_stall_hold_worst_m": lossy_ag.get("stall_hold_worst_m"),
+            "lossy_stall_hold_travel_m": lossy_ag.get("stall_hold_travel_m"),
             "tcp_packets_dropped": sum(int(x) for x in re.findall(r"counter packets (\d+)", listing)),
             "others_autopilot_failsafes": sum(f.get("entries", 0) for f in fs[:lossy]) if per else None,
             "lossy_autopilot_failsafes": fs[lossy].get("entries") if per else None,
@@ -247,6 +254,7 @@ def netdrop_row(quick: bool, work: Path) -> FaultRow:
     held = held and (got["lossy_stall_hold_worst_m"] or 0.0) <= HOLD_M  # its final report may be lost
     ok = (
         passes(got, cfg.nmpc.d_min)
+        and (got.get("min_separation_m") or 0.0) >= cfg.nmpc.d_min  # the lossy UAV's pairs too
         and got["others_autopilot_failsafes"] == 0
         and got["lossy_autopilot_failsafes"] is not None
         and held
