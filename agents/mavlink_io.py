@@ -73,15 +73,16 @@ class MavlinkLink:
 
     def _on_message(self, t: str, m) -> None:
         now = self._last_rx = time.monotonic()
+        if t == "HEARTBEAT":  # known before the heartbeat is seen (link_up): a start-up that read the
+            if self.autopilot is None:  # flavour in between took PX4 for ArduPilot (measured: 2 runs in 5)
+                log.info("sys%d: autopilot %d (type %d) found", self.sysid, m.autopilot, m.type)
+            self.autopilot = m.autopilot
         with self._lock:
             self._newest[t] = (now, m)
             if t == "LOCAL_POSITION_NED":
                 self._lpn_seq += 1
                 self._lock.notify_all()
         if t == "HEARTBEAT":
-            if self.autopilot is None:
-                log.info("sys%d: autopilot %d (type %d) found", self.sysid, m.autopilot, m.type)
-            self.autopilot = m.autopilot
             armed = bool(m.base_mode & mav.MAV_MODE_FLAG_SAFETY_ARMED)
             if self._armed_seen and not armed:
                 self._acks.pop(mav.MAV_CMD_NAV_TAKEOFF, None)  # a new flight needs a new takeoff

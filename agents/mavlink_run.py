@@ -120,7 +120,7 @@ def brake_setpoint(p0: np.ndarray, v0: np.ndarray, t: float, acc: float = BRAKE_
 class TickedVehicle:
     """``mv`` on the swarm clock of ``swarm`` on ``bus`` (see the module docstring)."""
 
-    def __init__(self, mv: MavlinkVehicle, bus: Bus, swarm: str, max_speed: float = 4.0) -> None:
+    def __init__(self, mv: MavlinkVehicle, bus: Bus, swarm: str, max_speed: float = 8.0) -> None:
         self.mv = mv
         self.max_speed = float(max_speed)  # [m/s] limit_setpoint's v_max
         self.speed_limited = 0  # setpoints limit_setpoint changed
@@ -209,7 +209,7 @@ class TickedVehicle:
 
     def close(self) -> None:
         self.finish()
-        if self._keepalive is not None:
+        if self._keepalive is not None and self._keepalive.ident is not None:  # started (not before take-off)
             self._keepalive.join(1.0)
         self.clock.close()
         self.mv.close()

@@ -53,12 +53,12 @@ class VehicleSection(BaseModel):
     )
     tick_s: float = Field(0.01, gt=0.0, le=0.05, description="the simulated autopilots' tick [s]")
     max_speed_mps: float = Field(
-        4.0,
+        8.0,
         gt=0.0,
         le=20.0,
         description="the fastest setpoint an agent sends its autopilot [m/s] (velocity capped, acceleration "
         "feed-forward cut beyond it; agents.mavlink_run.limit_setpoint): a lossy agent catching up flew 9 m/s "
-        "through a neighbour without it",
+        "past a neighbour without it; lower suits slower missions, docs/MAVLINK.md",
     )
     origins: list[tuple[float, float, float]] | None = None
     signing_key_file: str | None = Field(

@@ -12,6 +12,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from swarmrt.configgate import EXIT_REFUSED
@@ -108,12 +109,16 @@ def test_same_config_flies(tmp_path: Path) -> None:
 
 
 @pytest.mark.integration
-@pytest.mark.parametrize("shift_m", [0.0, 1.0])
-def test_mavlink_vehicle_takes_url_and_origin_from_the_drone_file(tmp_path: Path, shift_m: float) -> None:
+def test_mavlink_vehicle_takes_url_and_origin_from_the_drone_file(tmp_path: Path) -> None:
     """Every process is given a dead ``vehicle.url`` (a per-process key: not a drift); each agent's drone entry
-    has its autopilot's real URL and LOCAL_NED origin, so the run flies only if the overlay is used. With
-    uav1's origin 1 m off (x), uav1 believes itself 1 m from where it is: the formation is off by that much."""
+    has its autopilot's real URL and LOCAL_NED origin, so the run flies only if the overlay is used. uav1's
+    origin is 1 m off (x): uav1 believes itself 1 m from where it is, so its pairs are off by about that much,
+    while the pair of the two right origins keeps its formation (one run; two cost 28 s of suite)."""
     from swarmrt.config import load_config
+    from swarmrt.metrics import formation_errors
+    from swarmrt.run.runlog import read_ticks_csv
+
+    shift_m = 1.0
 
     base = free_udp_range(3)
     sets = [
@@ -153,9 +158,11 @@ def test_mavlink_vehicle_takes_url_and_origin_from_the_drone_file(tmp_path: Path
         rcs = {n: p.wait(timeout=120) for n, p in procs.items()}
         assert rcs == dict.fromkeys(names, 0), {n: (tmp_path / f"{n}.log").read_text()[-1500:] for n in names}
         m = json.loads((tmp_path / "run" / "metrics.json").read_text())
-        if shift_m == 0.0:
-            assert m["verdict"] == "ok" and m["formation_rmse_m"] <= 0.10, m["verdict_reason"]
-        else:
-            assert m["formation_rmse_m"] > 0.3, m["formation_rmse_m"]
+        ticks = read_ticks_csv(tmp_path / "run" / "ticks.csv")
+        pos, d_ref = ticks.pos[ticks.t >= 1.0], cfg.build_scenario().reference.d_ref()
+        rmse = {pair: float(np.sqrt(np.nanmean(formation_errors(pos, [pair], d_ref) ** 2)))
+                for pair in [(0, 2), (0, 1), (1, 2)]}  # fmt: skip
+        assert rmse[(0, 2)] <= 0.10 and min(rmse[(0, 1)], rmse[(1, 2)]) > 0.3, rmse
+        assert m["min_separation_m"] >= cfg.nmpc.d_min, m["verdict_reason"]
     finally:
         _reap(procs)

@@ -38,7 +38,7 @@ def test_agent_restarted_over_mavlink_takes_over_in_the_air_and_rejoins(tmp_path
     agent must not fly its vehicle to the start position (across the formation), it takes over where it holds."""
     row = agent_restarted_row(True, tmp_path)
     m = row.measured
-    assert row.passed, row.to_json()
+    assert row.passed, f"{row.note} {m}"
     assert m["took_over_in_air"] and m["restarts"] == 1 and m["launcher_rc"] == 0
     assert m["t_failsafe_s"] < m["t_offboard_again_s"] and m["drift_while_held_m"] <= 0.5, m
     assert m["rejoin_s"] <= 5.0 and m["min_separation_m"] >= m["d_min_m"], m

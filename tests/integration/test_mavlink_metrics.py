@@ -40,12 +40,19 @@ def _swarmrt_run(out: Path, *overrides: str, timeout_s: float = 240.0) -> int:
             p.wait()
 
 
-def test_metrics_vehicle_section_px4(tmp_path):
-    base = free_udp_base(3)
-    out = tmp_path / "run"
-    rc = _swarmrt_run(out, f"duration_s={DURATION_S}", f"vehicle.remote_base={base}", "vehicle.bind_base=0")
+def test_metrics_vehicle_section_of_a_signed_px4_run(tmp_path):
+    """One run checks both ends' counters and ``vehicle.signing_key_file`` (MAVLink 2 signing required, one key
+    file per drone; an unsigned run flies in test_mavlink_run.py): two runs of this file cost 27 s of suite."""
+    keys = tmp_path / "keys"
+    keys.mkdir(mode=0o700)
+    for i in range(3):
+        write_key(keys / f"uav{i}.key")
+    base, out = free_udp_base(3), tmp_path / "run"
+    rc = _swarmrt_run(out, f"duration_s={DURATION_S}", f"vehicle.remote_base={base}", "vehicle.bind_base=0",
+                      f"vehicle.signing_key_file={keys}/uav{{uav}}.key")  # fmt: skip
     assert rc == 0, (tmp_path / "swarmrt-run.log").read_text()[-3000:]
     m = json.loads((out / "metrics.json").read_text())
+    assert m["verdict"] == "ok"
     v = m["vehicle"]
     assert v["backend"] == "mavlink" and v["flavour"] == "px4"
     assert list(v["per_uav"]) == ["uav0", "uav1", "uav2"]
@@ -68,22 +75,8 @@ def test_metrics_vehicle_section_px4(tmp_path):
         # every stream request (4), AUTOPILOT_VERSION, OFFBOARD and arming were ACKed
         assert ag["acks"] >= 7, (uav, ag)
         assert ag["states"] >= ag["setpoints"]  # a fresh MAVLink state paired with every tick
-
-
-def test_signed_run_px4(tmp_path):
-    """``vehicle.signing_key_file``: a whole run with MAVLink 2 signing required, one key file per drone."""
-    keys = tmp_path / "keys"
-    keys.mkdir(mode=0o700)
-    for i in range(3):
-        write_key(keys / f"uav{i}.key")
-    base, out = free_udp_base(3), tmp_path / "run"
-    rc = _swarmrt_run(out, "duration_s=4", f"vehicle.remote_base={base}", "vehicle.bind_base=0",
-                      f"vehicle.signing_key_file={keys}/uav{{uav}}.key")  # fmt: skip
-    assert rc == 0, (tmp_path / "swarmrt-run.log").read_text()[-3000:]
-    m = json.loads((out / "metrics.json").read_text())
-    assert m["verdict"] == "ok"
-    for uav, both in m["vehicle"]["per_uav"].items():
-        ag, ap = both["agent"], both["autopilot"]
+        # signed: every setpoint the autopilot took was signed, nothing refused either way
         assert ap["signed_ok"] >= ap["setpoints"] == ag["setpoints_total"] > 0, (uav, ag, ap)
         assert ap["unsigned_rejected"] == ap["badsig_rejected"] == 0
         assert ag["unsigned_rejected"] == ag["badsig_rejected"] == ag["rejections"] == 0
+        assert ag["stall_holds"] == 0 and ag["speed_limited"] == 0  # a clean run: no stall, nothing limited
