@@ -29,7 +29,8 @@ SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
 async def _watch(url: str, topics: list[str], seconds: float) -> tuple[dict[str, int], dict[str, list]]:
     """Connect, wait for ``topics`` to be advertised, subscribe to them for ``seconds`` of wall time; returns
-    the advertised ``{topic: channel id}`` and per topic the ``(timestamp ns, payload)`` received."""
+    the ``{topic: channel id}`` advertised by the end (a channel is advertised with its first message: CI once
+    saw every pose before the first plan) and per topic the ``(timestamp ns, payload)`` received."""
     async with websockets.connect(url, subprotocols=SUBPROTOCOLS, open_timeout=10) as ws:
         chans: dict[str, int] = {}
         deadline = time.monotonic() + 10
@@ -51,6 +52,8 @@ async def _watch(url: str, topics: list[str], seconds: float) -> tuple[dict[str,
             if isinstance(frame, bytes) and frame[0] == 0x01:  # MessageData: op, u32 subscription, u64 time
                 sub, ts = struct.unpack_from("<IQ", frame, 1)
                 got[subs[sub]].append((ts, frame[13:]))
+            elif isinstance(frame, str) and (msg := json.loads(frame)).get("op") == "advertise":
+                chans.update({c["topic"]: c["id"] for c in msg["channels"]})  # a channel's first message came
         return chans, got
 
 
