@@ -34,6 +34,7 @@ from pathlib import Path
 from swarmrt import logs
 from swarmrt.config import ConfigError, ResidualChoice, RunConfig, dump_config, load_config
 from swarmrt.fileio import atomic_write_text
+from swarmrt.ports import free_ports
 from swarmrt.residual import NO_CHECKPOINT
 from swarmrt.run.report import EXIT_CODES
 from swarmrt.runcontrol import SIM_PID_ENV
@@ -69,19 +70,6 @@ class Placement:
 
     host: str = "127.0.0.1"
     prefix: tuple[str, ...] = ()
-
-
-def free_ports(n: int, udp: bool = False) -> list[int]:
-    """``n`` distinct loopback ports free now (TCP, or UDP with ``udp``), held together while drawn."""
-    socks, ports = [], []
-    for _ in range(n):
-        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM if udp else socket.SOCK_STREAM)
-        s.bind(("127.0.0.1", 0))
-        socks.append(s)
-        ports.append(s.getsockname()[1])
-    for s in socks:
-        s.close()
-    return ports
 
 
 def free_udp_range(n: int) -> int:
