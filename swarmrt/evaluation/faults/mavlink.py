@@ -52,6 +52,7 @@ from swarmrt.config import RunConfig, load_config
 from swarmrt.evaluation.faults.procs import BASE, LiveRun, Tap, kill_agent
 from swarmrt.evaluation.faults.rows import FaultRow, redo_command
 from swarmrt.metrics import formation_errors
+from swarmrt.run.launch import free_udp_range
 from swarmrt.run.runlog import read_ticks_csv
 
 PX4, ARDUPILOT = "deploy/configs/mavlink-px4.yaml", "deploy/configs/mavlink-ardupilot.yaml"
@@ -63,23 +64,9 @@ SETTLE_S = 2.0  # the ArduPilot row judges the hold over the run's last seconds
 
 
 def free_udp_base(n: int) -> int:
-    """A port p with p .. p+n-1 free for UDP on 127.0.0.1 (UAV i's autopilot uses base + i)."""
-    for _ in range(100):
-        socks: list[socket.socket] = []
-        try:
-            for i in range(n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", socks[0].getsockname()[1] + i if i else 0))
-            base = socks[0].getsockname()[1]
-            if base + n <= 65000:
-                return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free UDP port range")
+    """A port p with p .. p+n-1 free for UDP on 127.0.0.1 (UAV i's autopilot uses base + i): the launcher's
+    :func:`swarmrt.run.launch.free_udp_range`, drawn below the ephemeral range (swarmrt/ports.py)."""
+    return free_udp_range(n)
 
 
 def mavlink_config(*overrides: str, n: int = 3, deploy: str = PX4) -> RunConfig:
