@@ -14,6 +14,8 @@ def test_killed_agent_is_restarted_and_rejoins_the_formation(tmp_path, clock):
     row = agent_killed_row(clock, True, True, tmp_path)
     m = row.measured
     assert m["restarts"] == 1 and m["launcher_rc"] == 0, m
+    # timed from its first command back: the new process's start-up (boot_s) is the machine's, not the controller's
+    assert m["boot_s"] is not None and m["boot_s"] >= 0.0, m
     assert m["rejoin_s"] is not None and m["rejoin_s"] <= REJOIN_S, f"formation error > {REJOIN_M} m: {m}"
     assert m["drift_m"] is not None and m["drift_m"] <= 0.5, m
     assert m["min_separation_m"] >= m["d_min_m"], m

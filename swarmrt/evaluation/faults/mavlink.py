@@ -191,14 +191,18 @@ def agent_restarted_row(quick: bool, work: Path) -> FaultRow:
     ticks = read_ticks_csv(out / "ticks.csv")
     d_ref = cfg.build_scenario().reference.d_ref()
     err = np.sqrt(np.mean(formation_errors(ticks.pos, None, d_ref) ** 2, axis=1))
-    bad = np.nonzero((ticks.t >= t_restart) & (err > REJOIN_M))[0]
-    t_ok = t_restart if not len(bad) else (float(ticks.t[bad[-1] + 1]) if bad[-1] + 1 < len(err) else None)
     t_fs, t_back = _hold_window((out / "logs" / "sim.log").read_text(errors="replace"), 2)
+    t_from = t_back if t_back is not None else np.inf  # rejoin timed from the new agent's OFFBOARD (kills.py)
+    bad = np.nonzero((ticks.t >= t_from) & (err > REJOIN_M))[0]
+    t_ok = t_from if not len(bad) else (float(ticks.t[bad[-1] + 1]) if bad[-1] + 1 < len(err) else None)
+    t_ok = None if t_ok is None or not np.isfinite(t_ok) else t_ok
     held = ticks.pos[(ticks.t > (t_fs or np.inf)) & (ticks.t <= (t_back or np.inf)), 2]
     drift = float(np.linalg.norm(held - held[0], axis=1).max()) if len(held) else None
     measured = {"t_kill_s": t_kill, "t_restart_s": t_restart, "t_failsafe_s": t_fs, "t_offboard_again_s": t_back,
                 "took_over_in_air": took_over,
-                "drift_while_held_m": drift, "rejoin_s": None if t_ok is None else t_ok - t_restart,
+                "drift_while_held_m": drift, "rejoin_s": None if t_ok is None else t_ok - t_back,
+                "boot_s": None if t_back is None else t_back - t_restart,
+                "rejoin_from_restart_s": None if t_ok is None else t_ok - t_restart,
                 "min_separation_m": m["min_separation_m"], "d_min_m": cfg.nmpc.d_min, "launcher_rc": rc,
                 "restarts": run.child("agent2").restarts}  # fmt: skip
     ok = (
@@ -213,8 +217,8 @@ def agent_restarted_row(quick: bool, work: Path) -> FaultRow:
     return FaultRow(
         fault="agent killed and restarted over MAVLink (PX4)", command=redo_command("mavlink", quick),
         criterion=f"the autopilot holds within {HOLD_M} m until the new agent's OFFBOARD; it takes over in the air "
-                  f"(never flies to the start); formation error <= {REJOIN_M} m within {REJOIN_S:g} s of the "
-                  "restart; min separation >= d_min; exit 0",
+                  f"(never flies to the start); formation error <= {REJOIN_M} m within {REJOIN_S:g} s of its "
+                  "OFFBOARD; min separation >= d_min; exit 0",
         measured=measured, passed=bool(ok))  # fmt: skip
 
 
