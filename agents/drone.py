@@ -295,6 +295,20 @@ class DroneAgent:
         self._log_changes(res)
         return self.last
 
+    def held_plan(self, state: VehicleState) -> PlanBroadcast:
+        """The plan to broadcast while this UAV's own failsafe holds it (its agent does not command: see
+        ``agents.process``): ``state``'s position over the horizon, at rest. Neighbours then avoid it where it
+        is, and its sequence numbers do not stop (a gap there counts as lost plans at the receivers)."""
+        pos = np.tile(np.asarray(state.pos, dtype=float), (self.cfg.nmpc.horizon + 1, 1))
+        return PlanBroadcast.model_construct(
+            header=Header.model_construct(src=self.src, seq=state.k, stamp=state.t, epoch=self.epoch),
+            uav=self.uav,
+            t0=state.t,
+            dt=self.cfg.nmpc.dt,
+            pos=pos.tolist(),
+            vel=np.zeros_like(pos).tolist(),
+        )
+
     def _hold_until_heard(self, t: float, pos: np.ndarray) -> None:
         """A flying agent that has not heard from every neighbour ``HEAR_WITHIN_S`` after its first tick holds
         where it is until it has, then flies on (docs/BENCHMARKS.md, "Neighbours never heard from": under 100 %

@@ -120,6 +120,8 @@ def brake_setpoint(p0: np.ndarray, v0: np.ndarray, t: float, acc: float = BRAKE_
 class TickedVehicle:
     """``mv`` on the swarm clock of ``swarm`` on ``bus`` (see the module docstring)."""
 
+    holds_force = False  # position/velocity setpoints, and its own stall hold (agents.vehicle.Vehicle)
+
     def __init__(self, mv: MavlinkVehicle, bus: Bus, swarm: str, max_speed: float = 8.0) -> None:
         self.mv = mv
         self.max_speed = float(max_speed)  # [m/s] limit_setpoint's v_max

@@ -68,6 +68,8 @@ class MavlinkVehicle(MavlinkLink):
     value) once the parameter encoding is known, :attr:`params_written` when all are.
     """
 
+    holds_force = False  # position/velocity setpoints (agents.vehicle.Vehicle)
+
     def __init__(
         self,
         url: str,

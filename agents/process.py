@@ -37,7 +37,7 @@ from collections import deque
 import numpy as np
 
 from agents.drone import DroneAgent
-from agents.sim_vehicle import SimBusVehicle
+from agents.sim_vehicle import HoldSafe, SimBusVehicle
 from agents.vehicle import Vehicle, VehicleState
 from bus_schemas import (
     AgentReport,
@@ -89,7 +89,9 @@ class AgentProcess:
             from agents.mavlink_run import for_run  # pymavlink only where it is used
 
             vehicle = for_run(bus, cfg, uav)  # flies to its start position first
-        self.vehicle = vehicle if vehicle is not None else SimBusVehicle(bus, cfg.swarm, uav)
+        self.vehicle = (
+            vehicle if vehicle is not None else SimBusVehicle(bus, cfg.swarm, uav, HoldSafe.of(cfg))
+        )
         self._tokens = {j: keys.alive(cfg.swarm, "agent", f"uav{j}") for j in self.agent.neighbours}
         self._seen_up: set[int] = set()  # neighbours whose liveliness token was seen
         self._cmd_keys = {j: keys.alive(cfg.swarm, "commanding", f"uav{j}") for j in self.agent.neighbours}
@@ -146,6 +148,8 @@ class AgentProcess:
         done, last = False, None
         self._lost_since: float | None = None  # wall time the vehicle was declared lost
         self._lost_events, self._lost_s, self._sent_lost = 0, 0.0, 0
+        self._steady_at: float | None = None  # wall time its link has been steady long enough to fly again
+        self._link_holds = 0
         lost_after = self.cfg.agent.vehicle_lost_after_s + (
             self.cfg.sim.lockstep_timeout_s if lockstep else 0.0
         )
@@ -155,22 +159,25 @@ class AgentProcess:
                 done |= trusted_control(c, self.ctrl) and c.event == "done"
             for _ in estop_sub.drain():
                 a.set_mode("estop", *self._where(last), why="EStop")
+                self._steady_at = None  # an operator's mode is never undone by the link's rejoin
             for _, m, _ in mode_sub.drain():
                 if m.target is None or m.target == me:
                     a.set_mode(m.mode, *self._where(last), why="ModeRequest")
+                    self._steady_at = None
             state = veh.state(timeout_s=0.05)
             if self._vehicle_lost(state, last, lost_after, status_pub, subs):
                 continue
+            if self._left_to_failsafe():
+                self._publish(plan_pub, a.held_plan(state))
+                continue
             logs.set_sim_time(state.t)
+            self._rejoin_when_steady(state)
             self._drain_plans(plan_subs)
             if lockstep and state.k > 0:
                 self._wait_plans(plan_subs, state.k - 1, live)
             out = a.tick(state, self._gone(live))
             if out.plan is not None:
-                h = out.plan.header
-                plan_pub.put(
-                    out.plan.model_copy(update={"header": h.model_copy(update={"wall": time.time()})})
-                )
+                self._publish(plan_pub, out.plan)
             veh.send(out.setpoint)
             self._commanding(True)
             self._sent_lost += self._lost_since is not None  # 0 by design: counted to show it
@@ -207,6 +214,8 @@ class AgentProcess:
                 self._lost_s += gap
                 self._lost_since = None
                 log.warning("vehicle back after %.2f s without it: commanding again", gap)
+                if last is not None or state.k > 0:  # lost in flight, or the run started without it
+                    self._hold_until_steady(state, now)
             return False
         silent = now - self._last_state_wall
         if self._lost_since is None and (link is False or silent > lost_after):
@@ -221,6 +230,68 @@ class AgentProcess:
             if last is not None:
                 status_pub.put(self._status(last, subs))
         return True
+
+    @staticmethod
+    def _publish(plan_pub, plan) -> None:
+        """``plan`` on the bus, stamped with the wall time (the receivers' real-latency measure)."""
+        h = plan.header
+        plan_pub.put(plan.model_copy(update={"header": h.model_copy(update={"wall": time.time()})}))
+
+    def _left_to_failsafe(self) -> bool:
+        """True while a force-holding vehicle (``Vehicle.holds_force``) waits for its link to be steady: the
+        agent sends nothing (its ``commanding`` token stays down) and the vehicle's failsafe holds it; then it
+        flies on (:meth:`_rejoin_when_steady`)."""
+        if self._steady_at is None or not getattr(self.vehicle, "holds_force", False):
+            return False
+        if time.monotonic() < self._steady_at:
+            return True
+        self._steady_at = None
+        log.warning("vehicle link steady for %g s: commanding again", self.cfg.agent.rejoin_steady_s)
+        return False
+
+    def _hold_until_steady(self, state: VehicleState, now: float) -> None:
+        """The vehicle is back after a loss in flight: it is held until it has answered
+        ``agent.rejoin_steady_s`` without another loss (each loss starts the wait again), then it flies on. A
+        vehicle that holds the last force (the simulator) is left to its failsafe meanwhile
+        (:meth:`_left_to_failsafe`): a command the agent sent now, from a late state, may be the one flown
+        through the next loss. One that flies setpoints (MAVLink) is held by the agent where it is (mode hold).
+
+        Measured without it (``swarmrt eval faults --only netdrop-40``, the lossy UAV's link flapping every
+        1-2 s): between losses its agent chased its slot, 2-3 m ahead, at full tilt; the commands held by the sim
+        over the next loss took it to 7-11 m/s, and it passed a neighbour 0.07-0.42 m apart in 4 runs of 9. The
+        same from its first state when the run started without it (its first state at 1.5 s, the slot 2.2 m
+        ahead: 8 m/s and 0.32 m)."""
+        steady = self.cfg.agent.rejoin_steady_s
+        if steady <= 0:
+            return
+        a = self.agent
+        if self._steady_at is not None:  # lost again while it waited: the wait starts again
+            self._steady_at = now + steady
+        elif getattr(self.vehicle, "holds_force", False):
+            self._link_holds += 1
+            self._steady_at = now + steady
+            log.warning("vehicle back after a loss in flight: leaving it to its failsafe until its link has "
+                        "been steady for %g s", steady)  # fmt: skip
+        elif a.mode == "fly":
+            self._link_holds += 1
+            a.set_mode(
+                "hold",
+                state.t,
+                state.pos,
+                why=f"vehicle back after a loss; flying on after {steady:g} s steady",
+            )
+            self._steady_at = now + steady
+
+    def _rejoin_when_steady(self, state: VehicleState) -> None:
+        if (
+            self._steady_at is None
+            or time.monotonic() < self._steady_at
+            or getattr(self.vehicle, "holds_force", False)
+        ):
+            return
+        self._steady_at = None
+        if self.agent.mode == "hold":  # an operator's land or e-stop meanwhile stays
+            self.agent.set_mode("fly", state.t, state.pos, why="vehicle link steady again")
 
     def _commanding(self, on: bool) -> None:
         """Declare (on) or undeclare our ``alive/commanding/uav<i>`` token: neighbours avoid a UAV whose
@@ -370,6 +441,7 @@ class AgentProcess:
             bus_overwritten=sum(sb.overwritten for sb in subs)
             + self.vehicle.stats.extra.get("overwritten", 0),
             vehicle_lost_events=self._lost_events,
+            rejoin_holds=self._link_holds,
             vehicle_lost_s=self._lost_s + (time.monotonic() - self._lost_since if self._lost_since else 0.0),
             setpoints_while_lost=self._sent_lost,
             src_mismatch_dropped=sum(sb.src_mismatch for sb in subs),

@@ -89,9 +89,15 @@ class VehicleStats:
 
 @runtime_checkable
 class Vehicle(Protocol):
-    """The agent's side of one aircraft. Every method returns promptly (``state`` waits at most ``timeout_s``)."""
+    """The agent's side of one aircraft. Every method returns promptly (``state`` waits at most ``timeout_s``).
+
+    ``holds_force``: the flight controller flies the last *force* it got while the next ones are lost (the
+    simulator, thrust-vector control), so a command on an unsteady link can accelerate the vehicle for
+    ``sim.failsafe_after_s``; the agent leaves such a vehicle to its failsafe until the link is steady
+    (:mod:`agents.process`). False for position/velocity setpoints (MAVLink), which the agent holds itself."""
 
     stats: VehicleStats
+    holds_force: bool
 
     def state(self, timeout_s: float = 0.0) -> VehicleState | None:
         """The newest state received since the last call, waiting up to ``timeout_s`` [s]; None if none came.

@@ -248,7 +248,8 @@ class AgentReport(Message):
     Reading newest-first: ``states_skipped`` vehicle states superseded by a newer one before the agent read
     them, ``bus_overwritten`` samples lost to a full receive ring. Loss of the vehicle (no state for
     ``agent.vehicle_lost_after_s``): ``vehicle_lost_events`` how often, ``vehicle_lost_s`` wall time in total,
-    ``setpoints_while_lost`` setpoints sent meanwhile (0: the agent stops commanding).
+    ``setpoints_while_lost`` setpoints sent meanwhile (0: the agent stops commanding), ``rejoin_holds`` how
+    often it held, back from a loss in flight, until its vehicle had answered ``agent.rejoin_steady_s``.
     ``src_mismatch_dropped``: plans and run-control messages whose sender did not match their key (dropped).
     ``vehicle_counts``: the vehicle's own counters where it has them (MAVLink: setpoints, ACKs, mode changes,
     rejections, failsafes, link losses; see ``agents.mavlink_run.TickedVehicle.report``), else empty.
@@ -290,6 +291,7 @@ class AgentReport(Message):
     vehicle_lost_events: Count = 0
     vehicle_lost_s: NonNegFloat = 0.0
     setpoints_while_lost: Count = 0
+    rejoin_holds: Count = 0
     src_mismatch_dropped: Count = 0
     vehicle_counts: Counters = {}
 

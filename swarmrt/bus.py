@@ -44,6 +44,7 @@ _PRIORITY = {
 
 
 _RT_QUEUES = ("real_time", "interactive_high", "data_high")
+_NO_AUTOCONNECT = {"router": [], "peer": []}  # zenoh's scouting/gossip/autoconnect: to no one, in any mode
 
 
 class BusConfig(BaseModel):
@@ -71,6 +72,15 @@ class BusConfig(BaseModel):
     the lossy agent kept reconnecting. 1 s bounds each such stall to one the agents ride out (a stall hold,
     then a vehicle-lost hold, then commanding again); 200 ms, measured the same way, also closed a healthy
     loopback link (the sim's to the supervisor) while the 2-core box was busy, and the run lost its end.
+
+    ``autoconnect``: whether the session connects to the peers it learns of by gossip (zenoh's default; a
+    tap or a tool connected to one process of a run reaches the others so). False for the launcher's
+    processes (``--no-autoconnect``), which it connects to every other explicitly: there autoconnect finds
+    nothing new, and what it adds is connection attempts to a peer whose link zenoh has just closed, the
+    peer churn under which zenoh 1.10's routing lock stalls (issue #2581; PR #2637 names gossip
+    autoconnect). Measured (``swarmrt eval faults --only netdrop-40 --quick``): a healthy agent's session
+    froze for 17 s or more in 3 of 4 runs one evening with autoconnect, in none of 28 since (docs/FAULTS.md).
+    The deployment files (``deploy/zenoh``) turn gossip off altogether.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -79,6 +89,7 @@ class BusConfig(BaseModel):
     listen: list[str] = []
     connect: list[str] = []
     multicast_scouting: bool = False
+    autoconnect: bool = True
     config_file: str | None = None
     lease_ms: int | None = Field(None, gt=0)
     tx_batches: int = Field(8, ge=1, le=64)
@@ -95,12 +106,13 @@ class BusConfig(BaseModel):
             fields = self.model_fields_set - {"config_file"}
         else:
             cfg = zenoh.Config()
-            fields = {"mode", "listen", "connect", "multicast_scouting", "lease_ms"}
+            fields = {"mode", "listen", "connect", "multicast_scouting", "autoconnect", "lease_ms"}
         values = {
             "mode": ("mode", self.mode),
             "listen": ("listen/endpoints", self.listen),
             "connect": ("connect/endpoints", self.connect),
             "multicast_scouting": ("scouting/multicast/enabled", self.multicast_scouting),
+            "autoconnect": ("scouting/gossip/autoconnect", None if self.autoconnect else _NO_AUTOCONNECT),
             "lease_ms": ("transport/link/tx/lease", self.lease_ms),
         }
         for name in sorted(fields):

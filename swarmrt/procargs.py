@@ -25,6 +25,9 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--listen", default=None, help="zenoh endpoint to listen on, e.g. tcp/127.0.0.1:7447")
     p.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to (repeatable)")
     p.add_argument("--zenoh-config", default=None, help="zenoh JSON5 file (deployments; see deploy/zenoh)")
+    p.add_argument("--no-autoconnect", action="store_true",
+                   help="connect only to the --connect endpoints, not to peers learnt by gossip (the launcher "
+                        "connects its processes to each other; swarmrt.bus.BusConfig.autoconnect)")  # fmt: skip
     logs.add_argument(p)
 
 
@@ -46,6 +49,7 @@ def resolve(args: argparse.Namespace, role: str = "") -> ProcessArgs:
             listen=[args.listen] if args.listen else [],
             connect=list(args.connect),
             multicast_scouting=False,
+            autoconnect=not getattr(args, "no_autoconnect", False),
         )
     return ProcessArgs(cfg, bus)
 

@@ -145,6 +145,14 @@ class AgentConfig(_Strict):
         "stops commanding (lockstep adds sim.lockstep_timeout_s: the sim may be waiting for a slow agent); a "
         "vehicle whose link signal goes (the sim's liveliness) is lost at once",
     )
+    rejoin_steady_s: float = Field(
+        2.0,
+        ge=0,
+        le=60,
+        description="after its vehicle was lost in flight and is back, the agent holds where it is until the "
+        "vehicle has answered this long without a loss, then flies the mission again (0: at once; a flapping "
+        "link otherwise has it chase its slot at full tilt between losses, agents/process.py)",
+    )
 
 
 class SupervisorConfig(_Strict):

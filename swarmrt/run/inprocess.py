@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agents.drone import DroneAgent
-from agents.sim_vehicle import command_for, vehicle_state
+from agents.sim_vehicle import HoldSafe, command_for, vehicle_state
 from sim.core import Simulator
 from swarmrt.config import RunConfig
 
@@ -49,6 +49,7 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_
     sim = Simulator(cfg)
     agents = [DroneAgent(i, cfg, sim.scenario) for i in range(sim.n_uav)]
     K, M = steps or cfg.steps, sim.n_uav
+    guard = HoldSafe.of(cfg)  # the processes' SimBusVehicle guard, so the runners stay bit-equal
     t, pos, vel = np.zeros(K), np.zeros((K, M, 3)), np.zeros((K, M, 3))
     ref, force, resid = np.zeros((K, M, 3)), np.zeros((K, M, 3)), np.zeros((K, M, 3))
     status = np.empty((K, M), dtype=object)
@@ -66,7 +67,8 @@ def run_inprocess(cfg: RunConfig, steps: int | None = None, progress=None, idle_
                 time.sleep(idle_s)
             outs.append(a.tick(vehicle_state(states[i])))
         cmds = {
-            i: command_for(o.setpoint, i, a.src) for (i, o), a in zip(enumerate(outs), agents, strict=True)
+            i: command_for(o.setpoint, i, a.src, np.asarray(states[i].vel, float), guard)
+            for (i, o), a in zip(enumerate(outs), agents, strict=True)
         }
         for i, o in enumerate(outs):
             pos[k, i], vel[k, i] = states[i].pos, states[i].vel

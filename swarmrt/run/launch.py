@@ -137,7 +137,14 @@ class Launcher:
         if self.secure is not None:  # a client of the TLS router with its own certificate: no listener
             cmd = [*boot, "--config", str(cfg_path), "--zenoh-config", str(self.secure.files[name])]
         else:
-            cmd = [*boot, "--config", str(cfg_path), "--listen", f"tcp/{where.host}:{port}"]
+            cmd = [
+                *boot,
+                "--config",
+                str(cfg_path),
+                "--listen",
+                f"tcp/{where.host}:{port}",
+                "--no-autoconnect",
+            ]
         for other in earlier if self.secure is None else []:
             cmd += ["--connect", f"tcp/{self._where(other).host}:{self.ports[other]}"]
         cmd += [*extra, "--log-level", self.log_level]

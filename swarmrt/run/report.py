@@ -96,6 +96,7 @@ def assemble(
                 "events": getattr(r, "vehicle_lost_events", 0),
                 "time_s": getattr(r, "vehicle_lost_s", 0.0),
                 "setpoints_sent": getattr(r, "setpoints_while_lost", 0),
+                "rejoin_holds": getattr(r, "rejoin_holds", 0),
             },
             "ticks": r.ticks,
             "torch_loaded": r.torch_loaded,

@@ -47,3 +47,21 @@ def launch(tmp_path):
     for launcher in made:
         launcher.stop(grace_s=3.0)
         assert not children_alive(launcher), "orphan processes after the test"
+
+
+def _diagnosis(row, run: Path) -> str:
+    """What a failed fault row shows: its note, every measured number on a line of its own, and the warnings of
+    the run's logs under ``run`` (pytest's one-line dict repr cut the measured numbers a CI failure needed)."""
+    lines = [row.note, *(f"  {k} = {v}" for k, v in sorted(row.measured.items()))]
+    for log in sorted((run / "logs").glob("*.log")) if (run / "logs").is_dir() else []:
+        warn = [
+            ln for ln in log.read_text(errors="replace").splitlines() if " WARNING " in ln or " ERROR " in ln
+        ]
+        lines += [f"{log.name}: {len(warn)} warnings/errors", *warn[-12:]]
+    return "\n".join(lines)
+
+
+@pytest.fixture
+def diagnose():
+    """``diagnose(row, run_dir) -> str``: a failed row's numbers and its run's log warnings, for an assert."""
+    return _diagnosis

@@ -25,18 +25,6 @@ def _nothing_left(tmp_path) -> None:
     assert not run_pids(str(tmp_path)), run_pids(str(tmp_path))
 
 
-def _diagnosis(row, run) -> str:
-    """What a failed row shows: its note, every measured number on a line of its own, and the warnings of the
-    run's logs (pytest's one-line dict repr cut the measured numbers a CI failure needed)."""
-    lines = [row.note, *(f"  {k} = {v}" for k, v in sorted(row.measured.items()))]
-    for log in sorted((run / "logs").glob("*.log")) if (run / "logs").is_dir() else []:
-        warn = [
-            ln for ln in log.read_text(errors="replace").splitlines() if " WARNING " in ln or " ERROR " in ln
-        ]
-        lines += [f"{log.name}: {len(warn)} warnings/errors", *warn[-12:]]
-    return "\n".join(lines)
-
-
 def test_the_groups_are_registered():
     assert {"mavlink-net", "mavlink-bus"} <= set(GROUPS)
 
@@ -71,7 +59,7 @@ def test_router_outage_over_mavlink_every_vehicle_is_held(tmp_path):
 
 
 @pytest.mark.skipif(_WHY is not None, reason=f"network-namespace lab unavailable: {_WHY}")
-def test_one_drone_at_40_percent_real_tcp_drop_over_mavlink(tmp_path, capsys):
+def test_one_drone_at_40_percent_real_tcp_drop_over_mavlink(tmp_path, capsys, diagnose):
     """One rerun, never after a safety failure: zenoh 1.10's peer sessions can freeze for seconds while one
     peer's link is congested (zenoh issue #2581, docs/MAVLINK.md): a healthy agent or the supervisor then
     receives nothing, and the run fails on formation or ends incomplete. Measured: 2 of about 14 runs of this
@@ -88,13 +76,13 @@ def test_one_drone_at_40_percent_real_tcp_drop_over_mavlink(tmp_path, capsys):
     if not row.passed and safe:
         with capsys.disabled():
             print(
-                f"\nnetdrop over MAVLink: first run failed, rerunning once:\n{_diagnosis(row, tmp_path / 'mavlink-netdrop-40')}"
+                f"\nnetdrop over MAVLink: first run failed, rerunning once:\n{diagnose(row, tmp_path / 'mavlink-netdrop-40')}"
             )
         (tmp_path / "rerun").mkdir()
         row = netdrop_row(True, tmp_path / "rerun")
         m = row.measured
     run = tmp_path / ("rerun" if (tmp_path / "rerun").is_dir() else "") / "mavlink-netdrop-40"
-    assert row.passed, _diagnosis(row, run)
+    assert row.passed, diagnose(row, run)
     assert m["tcp_packets_dropped"] > 50 and m["others_autopilot_failsafes"] == 0, m
     # zenoh runs over TCP here: a dropped packet is retransmitted, so plans arrive late rather than lost (CI saw
     # plans_from_lossy_lost = 0 with the nft counter at > 50 drops); the counter is what shows the drop

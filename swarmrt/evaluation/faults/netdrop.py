@@ -19,7 +19,9 @@ Measured over the *others* (UAVs 0..M-2, the lossy one excluded):
 * ``others_min_separation_m`` [m]: smallest distance between two of the others over every tick.
 
 Pass: ``others_deadline_miss_rate < 0.01`` and ``others_formation_rmse_m <= 0.05`` and
-``others_min_separation_m >= nmpc.d_min``. For information: the whole swarm's min separation, the lossy UAV's
+``others_min_separation_m >= nmpc.d_min`` and the whole swarm's ``min_separation_m >= nmpc.d_min`` (the lossy
+UAV against the others too: it came within 0.07-0.42 m of one in about 1 run in 3 until its agent left it to
+its failsafe while its link flaps, ``agent.rejoin_steady_s``). For information: the lossy UAV's
 own deadline-miss rate, tracking RMSE and failsafe time, the plans its links lost (``lost_real`` of the
 receivers), the others' commands held by the sim and failsafe entries (a stalled agent shows there: a
 deadline miss counts only a tick's compute time, not a wait for a state that does not come), and the run's
@@ -54,7 +56,7 @@ CRITERION = (
     f"UAV M-1's agent alone in a network namespace whose veth drops {DROP_PERCENT} % of packets each way "
     f"(nftables numgen random), realtime clock; over the other UAVs: deadline-miss rate "
     f"< {MISS_RATE_MAX:g}, formation RMSE of their pairs (t >= {WARMUP_S:g} s) <= {FORMATION_RMSE_MAX:g} m, "
-    "their min separation >= nmpc.d_min"
+    "their min separation >= nmpc.d_min, and the whole swarm's"
 )
 OVERRIDES = [
     "clock=realtime",
@@ -175,11 +177,11 @@ def measure(cfg: RunConfig, out: Path) -> tuple[dict[str, float | int | None], s
 
 def passes(got: dict, d_min: float) -> bool:
     """The row's criterion (module docstring) on :func:`measure`'s numbers; a None fails it."""
-    miss, rmse, sep = (got.get(k) for k in ("others_deadline_miss_rate", "others_formation_rmse_m",
-                                            "others_min_separation_m"))  # fmt: skip
-    if miss is None or rmse is None or sep is None:
+    miss, rmse, sep, whole = (got.get(k) for k in ("others_deadline_miss_rate", "others_formation_rmse_m",
+                                                   "others_min_separation_m", "min_separation_m"))  # fmt: skip
+    if miss is None or rmse is None or sep is None or whole is None:
         return False
-    return miss < MISS_RATE_MAX and rmse <= FORMATION_RMSE_MAX and sep >= d_min
+    return miss < MISS_RATE_MAX and rmse <= FORMATION_RMSE_MAX and sep >= d_min and whole >= d_min
 
 
 def netdrop_row(quick: bool, work: Path) -> FaultRow:
