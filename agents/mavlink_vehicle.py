@@ -144,8 +144,7 @@ class MavlinkVehicle(MavlinkLink):
             self._lpn_read = self._lpn_seq
             arrived, m = self._newest["LOCAL_POSITION_NED"]
         self.stats.states += 1
-        pos = self.origin + ned_to_enu(np.array([m.x, m.y, m.z]))
-        vel = ned_to_enu(np.array([m.vx, m.vy, m.vz]))
+        pos, vel = self._pos(m), self._vel(m)
         t = self.clock() - (time.monotonic() - arrived)
         return VehicleState(-1, t, pos, vel, np.zeros(3), self.health())
 
@@ -263,13 +262,21 @@ class MavlinkVehicle(MavlinkLink):
         lp = self._newest.get("LOCAL_POSITION_NED")
         if lp is None or not self.has_origin:
             return None
-        m = lp[1]
-        return self.origin + ned_to_enu(np.array([m.x, m.y, m.z]))
+        return self._pos(lp[1])
 
     def velocity(self) -> np.ndarray | None:
         """The newest velocity (3,) world ENU [m/s], as :meth:`position` (None before the first)."""
         lp = self._newest.get("LOCAL_POSITION_NED")
-        return None if lp is None else ned_to_enu(np.array([lp[1].vx, lp[1].vy, lp[1].vz]))
+        return None if lp is None else self._vel(lp[1])
+
+    def _pos(self, m) -> np.ndarray:
+        """A LOCAL_POSITION_NED ``m``'s position (3,) [m] in world ENU (needs the origin)."""
+        return self.origin + ned_to_enu(np.array([m.x, m.y, m.z]))
+
+    @staticmethod
+    def _vel(m) -> np.ndarray:
+        """A LOCAL_POSITION_NED ``m``'s velocity (3,) [m/s] in world ENU."""
+        return ned_to_enu(np.array([m.vx, m.vy, m.vz]))
 
     @property
     def has_position(self) -> bool:

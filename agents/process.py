@@ -213,9 +213,10 @@ class AgentProcess:
                 gap = now - self._lost_since
                 self._lost_s += gap
                 self._lost_since = None
-                log.warning("vehicle back after %.2f s without it: commanding again", gap)
-                if last is not None or state.k > 0:  # lost in flight, or the run started without it
-                    self._hold_until_steady(state, now)
+                # lost in flight, or the run started without it
+                held = (last is not None or state.k > 0) and self._hold_until_steady(state, now)
+                if not held:
+                    log.warning("vehicle back after %.2f s without it: commanding again", gap)
             return False
         silent = now - self._last_state_wall
         if self._lost_since is None and (link is False or silent > lost_after):
@@ -260,13 +261,17 @@ class AgentProcess:
         1-2 s): between losses its agent chased its slot, 2-3 m ahead, at full tilt; the commands held by the sim
         over the next loss took it to 7-11 m/s, and it passed a neighbour 0.07-0.42 m apart in 4 runs of 9. The
         same from its first state when the run started without it (its first state at 1.5 s, the slot 2.2 m
-        ahead: 8 m/s and 0.32 m)."""
+        ahead: 8 m/s and 0.32 m).
+
+        Realtime only: a lockstep sim waits for every command, so no state is late and nothing is flown
+        through a loss (and a lockstep agent that sent nothing would stall the sim). True when it holds."""
         steady = self.cfg.agent.rejoin_steady_s
-        if steady <= 0:
-            return
+        if steady <= 0 or self.cfg.clock != "realtime":
+            return False
         a = self.agent
         if self._steady_at is not None:  # lost again while it waited: the wait starts again
             self._steady_at = now + steady
+            log.warning("vehicle back, lost again while it waited: waiting %g s more", steady)
         elif getattr(self.vehicle, "holds_force", False):
             self._link_holds += 1
             self._steady_at = now + steady
@@ -281,6 +286,9 @@ class AgentProcess:
                 why=f"vehicle back after a loss; flying on after {steady:g} s steady",
             )
             self._steady_at = now + steady
+        else:
+            return False
+        return True
 
     def _rejoin_when_steady(self, state: VehicleState) -> None:
         if (

@@ -47,6 +47,7 @@ import numpy as np
 
 from bus_schemas import DroneState, Header, Sequencer, keys, pack
 from swarmrt.bus import Bus, BusConfig, Publisher, ZError, loopback_config
+from swarmrt.ports import free_ports
 from swarmrt.security import pki
 from swarmrt.security.tls import peer_config, write_config
 
@@ -178,12 +179,6 @@ def _bus_config(name: str, port: int, connect: list[int], pki_dir: str | None) -
     return BusConfig(config_file=str(write_config(Path(pki_dir) / f"{me}-{port}.json5", tree)))
 
 
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])  # used for UDP too: a clash fails loudly at bind
-
-
 def _echo_main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m swarmrt.bench.bus")
     ap.add_argument("--echo", choices=TRANSPORTS, required=True)
@@ -219,7 +214,8 @@ class _Pair:
     """Parent endpoint plus its echo child; always stops/kills the child and closes the session."""
 
     def __init__(self, name: str) -> None:
-        self.name, self.port, self.peer = name, _free_port(), _free_port()
+        # below the ephemeral range (swarmrt/ports.py): an outgoing connection cannot take them meanwhile
+        self.name, (self.port, self.peer) = name, free_ports(2, udp=name == "udp")
         self.pki = tempfile.mkdtemp(prefix="swarmrt-bench-pki-") if name == "swarmrt-tls" else None
         if self.pki is not None:
             make_bench_pki(Path(self.pki))

@@ -56,6 +56,13 @@ def _tls(pki_dir: Path, name: str, side: str) -> dict[str, Any]:
     }
 
 
+CLIENT_RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
+"""How a client re-dials its router after losing it (zenoh's default 1 s doubling to 4 s): measured in the
+lab of ``tests/integration/test_lab_netns.py``, a router restart that took 1.8 s on the busy box left the
+drones 3.0 s without it (the redial at +1 s failed, the next came at +3 s) and the test's 2 s bound failed;
+at 250 ms doubling to 1 s a drone is back within 1 s of its router's return."""
+
+
 def _common(mode: str) -> dict[str, Any]:
     return {
         "mode": mode,
@@ -77,7 +84,7 @@ def client_config(pki_dir: Path, name: str, connect: str) -> dict[str, Any]:
     """Zenoh config of identity ``name``: a client of the router at ``connect`` with its own certificate."""
     cfg = _common("client")
     cfg["listen"] = {"endpoints": []}
-    cfg["connect"] = {"endpoints": [connect]}
+    cfg["connect"] = {"endpoints": [connect], "retry": dict(CLIENT_RETRY)}
     cfg["transport"] = {"link": {"tls": _tls(pki_dir, name, "connect"), "tx": {"lease": LEASE_MS}}}
     return cfg
 
@@ -87,7 +94,7 @@ def client_config_files(ca: str, cert: str, key: str, connect: str) -> dict[str,
     entry in the per-drone file, :mod:`swarmrt.config.drones`)."""
     cfg = _common("client")
     cfg["listen"] = {"endpoints": []}
-    cfg["connect"] = {"endpoints": [connect]}
+    cfg["connect"] = {"endpoints": [connect], "retry": dict(CLIENT_RETRY)}
     tls = {
         "root_ca_certificate": str(Path(ca).resolve()),
         "enable_mtls": True,

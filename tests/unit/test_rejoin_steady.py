@@ -24,8 +24,8 @@ class _Agent:
             self.changes.append((mode, t, tuple(pos)))
 
 
-def _proc(holds_force: bool, steady: float = 2.0):
-    cfg = load_config(None, [f"agent.rejoin_steady_s={steady}"])
+def _proc(holds_force: bool, steady: float = 2.0, clock: str = "realtime"):
+    cfg = load_config(None, [f"agent.rejoin_steady_s={steady}", f"clock={clock}"])
     veh = SimpleNamespace(holds_force=holds_force)
     return SimpleNamespace(cfg=cfg, agent=_Agent(), vehicle=veh, _steady_at=None, _link_holds=0)
 
@@ -75,3 +75,12 @@ def test_zero_flies_on_at_once():
         p = _proc(holds, 0.0)
         AgentProcess._hold_until_steady(p, _state(4.0), time.monotonic())
         assert p.agent.mode == "fly" and p._link_holds == 0 and not AgentProcess._left_to_failsafe(p)
+
+
+def test_lockstep_never_holds_for_it():
+    """A lockstep sim waits for every command: no state is late there, and an agent sending nothing would stall
+    the sim for its lockstep timeout every tick."""
+    for holds in (True, False):
+        p = _proc(holds, clock="lockstep")
+        assert not AgentProcess._hold_until_steady(p, _state(4.0), time.monotonic())
+        assert p.agent.mode == "fly" and p._steady_at is None and not AgentProcess._left_to_failsafe(p)
