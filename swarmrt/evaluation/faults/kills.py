@@ -8,7 +8,7 @@ Protocol (3 UAVs, triangle on a circle, :data:`~swarmrt.evaluation.faults.procs.
   run. With restart: t_restart = the sim time (a bus tap) when the launcher started the agent again; t_back =
   the sim time of the first tick the sim got a command of UAV 2 again after the kill (its log; t_restart in
   lockstep, where the sim waits for the new agent); boot = t_back - t_restart, reported, not judged: it is the
-  new process's start-up on the machine (0.65 s here idle; CI's 2 cores under load took about 3.5 s, so a
+  new process's start-up on the machine (0.65 s here idle; on CI's loaded 2 cores about 3.5 s, inferred: a
   rejoin timed from t_restart, 1.8 s here, failed there at 5.35 s against 5 s); rejoin = from t_back to the
   first tick after which the formation error (RMS over pairs of ``|d_ij - d_ref|``) stays <= 0.10 m, the
   controller's part (``rejoin_from_restart_s`` keeps the sum).
