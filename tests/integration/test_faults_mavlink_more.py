@@ -68,12 +68,7 @@ def test_one_drone_at_40_percent_real_tcp_drop_over_mavlink(tmp_path, capsys, di
     row = netdrop_row(True, tmp_path)
     assert not row.skipped, row.note
     m = row.measured
-    safe = (
-        (m.get("min_separation_m") or 0.0) >= m["d_min_m"]
-        and not m.get("others_autopilot_failsafes")
-        and not m.get("autopilot_rejected")
-    )
-    if not row.passed and safe:
+    if not row.passed and m["safety_ok"]:  # separations, the others' failsafes, refused setpoints
         with capsys.disabled():
             print(
                 f"\nnetdrop over MAVLink: first run failed, rerunning once:\n{diagnose(row, tmp_path / 'mavlink-netdrop-40')}"

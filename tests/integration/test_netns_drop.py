@@ -106,15 +106,14 @@ def _checked_row(work: Path):
     return row
 
 
-def _apart(m: dict) -> bool:
-    """Nobody closer than d_min, the lossy UAV included (the row's criterion, which also judges formation)."""
-    return all(
-        m[k] is not None and m[k] >= m["d_min_m"] for k in ("others_min_separation_m", "min_separation_m")
-    )
-
-
 def _on_time_and_apart(m: dict) -> bool:
-    return m["others_deadline_miss_rate"] is not None and m["others_deadline_miss_rate"] < 0.01 and _apart(m)
+    """The others on time, and nobody closer than d_min, the lossy UAV included (``safety_ok``: the row's
+    criterion, which also judges the formation)."""
+    return (
+        m["others_deadline_miss_rate"] is not None
+        and m["others_deadline_miss_rate"] < 0.01
+        and m["safety_ok"] == 1
+    )
 
 
 @needs_netns
@@ -125,7 +124,7 @@ def test_one_lossy_link_leaves_the_other_drones_on_time_and_apart(tmp_path: Path
     separation 1.49 m); the same rule as the MAVLink row's test (test_faults_mavlink_more.py)."""
     row = _checked_row(tmp_path)
     m = row.measured
-    if not _on_time_and_apart(m) and _apart(m):
+    if not _on_time_and_apart(m) and m["safety_ok"]:
         with capsys.disabled():
             print(f"\nnetdrop: first run failed, rerunning once:\n{diagnose(row, tmp_path / 'netdrop-40')}")
         (tmp_path / "rerun").mkdir()

@@ -53,6 +53,7 @@ from swarmrt.evaluation.faults.netdrop import (
     MISS_RATE_MAX,
     QUICK_DURATION_S,
     WARMUP_S,
+    apart,
     launch,
     measure,
     passes,
@@ -252,9 +253,11 @@ def netdrop_row(quick: bool, work: Path) -> FaultRow:
             "autopilots_reporting": len(ap), "launcher_rc": rc, "timed_out": int(timed_out)}  # fmt: skip
     held = got["lossy_autopilot_failsafes"] == 0 or (got["lossy_hold_drift_m"] or 0.0) <= HOLD_M
     held = held and (got["lossy_stall_hold_worst_m"] or 0.0) <= HOLD_M  # its final report may be lost
+    got["safety_ok"] = int(
+        apart(got, cfg.nmpc.d_min) and not got["others_autopilot_failsafes"] and not got["autopilot_rejected"]
+    )
     ok = (
-        passes(got, cfg.nmpc.d_min)
-        and (got.get("min_separation_m") or 0.0) >= cfg.nmpc.d_min  # the lossy UAV's pairs too
+        passes(got, cfg.nmpc.d_min)  # the whole swarm's separation too, the lossy UAV's pairs included
         and got["others_autopilot_failsafes"] == 0
         and got["lossy_autopilot_failsafes"] is not None
         and held

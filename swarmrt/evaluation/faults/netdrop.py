@@ -175,6 +175,14 @@ def measure(cfg: RunConfig, out: Path) -> tuple[dict[str, float | int | None], s
     return got, f"verdict {m.get('verdict', 'none')} ({m.get('verdict_reason', 'no metrics.json')})"
 
 
+def apart(got: dict, d_min: float) -> bool:
+    """The safety half of the criterion: no two UAVs closer than ``d_min``, the others' pairs and the whole
+    swarm's (``safety_ok`` of the row: a test reruns a failed row once only when it was safe)."""
+    return all(
+        got.get(k) is not None and got[k] >= d_min for k in ("others_min_separation_m", "min_separation_m")
+    )
+
+
 def passes(got: dict, d_min: float) -> bool:
     """The row's criterion (module docstring) on :func:`measure`'s numbers; a None fails it."""
     miss, rmse, sep, whole = (got.get(k) for k in ("others_deadline_miss_rate", "others_formation_rmse_m",
@@ -195,6 +203,7 @@ def netdrop_row(quick: bool, work: Path) -> FaultRow:
         rc, timed_out = launch(cfg, out, lab)
     got, verdict = measure(cfg, out)
     got["launcher_rc"], got["timed_out"] = rc, int(timed_out)
+    got["safety_ok"] = int(apart(got, cfg.nmpc.d_min))
     note = f"run {out}: {verdict}; launcher rc {rc}" + (", stopped at the wall limit" if timed_out else "")
     return FaultRow(fault=FAULT, command=COMMAND, criterion=CRITERION, measured=got,
                     passed=passes(got, cfg.nmpc.d_min), note=note)  # fmt: skip
