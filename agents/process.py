@@ -92,6 +92,7 @@ class AgentProcess:
         self.vehicle = (
             vehicle if vehicle is not None else SimBusVehicle(bus, cfg.swarm, uav, HoldSafe.of(cfg))
         )
+        self._holds_force = bool(getattr(self.vehicle, "holds_force", False))  # Vehicle.holds_force
         self._tokens = {j: keys.alive(cfg.swarm, "agent", f"uav{j}") for j in self.agent.neighbours}
         self._seen_up: set[int] = set()  # neighbours whose liveliness token was seen
         self._cmd_keys = {j: keys.alive(cfg.swarm, "commanding", f"uav{j}") for j in self.agent.neighbours}
@@ -167,11 +168,10 @@ class AgentProcess:
             state = veh.state(timeout_s=0.05)
             if self._vehicle_lost(state, last, lost_after, status_pub, subs):
                 continue
-            if self._left_to_failsafe():
+            logs.set_sim_time(state.t)
+            if self._waiting_for_steady(state):
                 self._publish(plan_pub, a.held_plan(state))
                 continue
-            logs.set_sim_time(state.t)
-            self._rejoin_when_steady(state)
             self._drain_plans(plan_subs)
             if lockstep and state.k > 0:
                 self._wait_plans(plan_subs, state.k - 1, live)
@@ -238,23 +238,27 @@ class AgentProcess:
         h = plan.header
         plan_pub.put(plan.model_copy(update={"header": h.model_copy(update={"wall": time.time()})}))
 
-    def _left_to_failsafe(self) -> bool:
-        """True while a force-holding vehicle (``Vehicle.holds_force``) waits for its link to be steady: the
-        agent sends nothing (its ``commanding`` token stays down) and the vehicle's failsafe holds it; then it
-        flies on (:meth:`_rejoin_when_steady`)."""
-        if self._steady_at is None or not getattr(self.vehicle, "holds_force", False):
+    def _waiting_for_steady(self, state: VehicleState) -> bool:
+        """After :meth:`_hold_until_steady`: True while a force-holding vehicle waits for its link to be steady
+        (the agent sends nothing, its ``commanding`` token stays down and the vehicle's failsafe holds it). When
+        the wait is over, the agent commands again, or a setpoint vehicle held in mode hold flies on (an
+        operator's land or e-stop meanwhile stays)."""
+        if self._steady_at is None:
             return False
         if time.monotonic() < self._steady_at:
-            return True
+            return self._holds_force
         self._steady_at = None
-        log.warning("vehicle link steady for %g s: commanding again", self.cfg.agent.rejoin_steady_s)
+        if self._holds_force:
+            log.warning("vehicle link steady for %g s: commanding again", self.cfg.agent.rejoin_steady_s)
+        elif self.agent.mode == "hold":
+            self.agent.set_mode("fly", state.t, state.pos, why="vehicle link steady again")
         return False
 
-    def _hold_until_steady(self, state: VehicleState, now: float) -> None:
+    def _hold_until_steady(self, state: VehicleState, now: float) -> bool:
         """The vehicle is back after a loss in flight: it is held until it has answered
         ``agent.rejoin_steady_s`` without another loss (each loss starts the wait again), then it flies on. A
         vehicle that holds the last force (the simulator) is left to its failsafe meanwhile
-        (:meth:`_left_to_failsafe`): a command the agent sent now, from a late state, may be the one flown
+        (:meth:`_waiting_for_steady`): a command the agent sent now, from a late state, may be the one flown
         through the next loss. One that flies setpoints (MAVLink) is held by the agent where it is (mode hold).
 
         Measured without it (``swarmrt eval faults --only netdrop-40``, the lossy UAV's link flapping every
@@ -272,7 +276,7 @@ class AgentProcess:
         if self._steady_at is not None:  # lost again while it waited: the wait starts again
             self._steady_at = now + steady
             log.warning("vehicle back, lost again while it waited: waiting %g s more", steady)
-        elif getattr(self.vehicle, "holds_force", False):
+        elif self._holds_force:
             self._link_holds += 1
             self._steady_at = now + steady
             log.warning("vehicle back after a loss in flight: leaving it to its failsafe until its link has "
@@ -289,17 +293,6 @@ class AgentProcess:
         else:
             return False
         return True
-
-    def _rejoin_when_steady(self, state: VehicleState) -> None:
-        if (
-            self._steady_at is None
-            or time.monotonic() < self._steady_at
-            or getattr(self.vehicle, "holds_force", False)
-        ):
-            return
-        self._steady_at = None
-        if self.agent.mode == "hold":  # an operator's land or e-stop meanwhile stays
-            self.agent.set_mode("fly", state.t, state.pos, why="vehicle link steady again")
 
     def _commanding(self, on: bool) -> None:
         """Declare (on) or undeclare our ``alive/commanding/uav<i>`` token: neighbours avoid a UAV whose

@@ -65,3 +65,23 @@ def _diagnosis(row, run: Path) -> str:
 def diagnose():
     """``diagnose(row, run_dir) -> str``: a failed row's numbers and its run's log warnings, for an assert."""
     return _diagnosis
+
+
+@pytest.fixture
+def rerun_once(capsys):
+    """``rerun_once(make, ok, work, name) -> (row, run_dir)``: ``make(work)`` a fault row and, when ``ok(row)`` is
+    false but the row's ``safety_ok`` is set, once more under ``work/rerun`` (the first run's numbers printed).
+    zenoh 1.10's peer sessions can freeze for seconds while one peer's link is congested (zenoh issue #2581,
+    docs/FAULTS.md); a safety failure (separation, a failsafe of the others, a refused setpoint) never reruns."""
+
+    def run(make, ok, work: Path, name: str):
+        row = make(work)
+        if not ok(row) and row.measured["safety_ok"]:
+            with capsys.disabled():
+                print(f"\n{name}: first run failed, rerunning once:\n{_diagnosis(row, work / name)}")
+            work = work / "rerun"
+            work.mkdir()
+            row = make(work)
+        return row, work / name
+
+    return run

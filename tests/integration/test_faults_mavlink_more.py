@@ -59,24 +59,20 @@ def test_router_outage_over_mavlink_every_vehicle_is_held(tmp_path):
 
 
 @pytest.mark.skipif(_WHY is not None, reason=f"network-namespace lab unavailable: {_WHY}")
-def test_one_drone_at_40_percent_real_tcp_drop_over_mavlink(tmp_path, capsys, diagnose):
-    """One rerun, never after a safety failure: zenoh 1.10's peer sessions can freeze for seconds while one
-    peer's link is congested (zenoh issue #2581, docs/MAVLINK.md): a healthy agent or the supervisor then
-    receives nothing, and the run fails on formation or ends incomplete. Measured: 2 of about 14 runs of this
-    row (CI's among them) before bus.block_close_us, 1 of about 20 after. A collision (the whole swarm's separation
-    below d_min), a refused setpoint or an autopilot failsafe of the others fails at once."""
-    row = netdrop_row(True, tmp_path)
-    assert not row.skipped, row.note
+def test_one_drone_at_40_percent_real_tcp_drop_over_mavlink(tmp_path, rerun_once, diagnose):
+    """One rerun, never after a safety failure (``rerun_once``): zenoh 1.10's peer sessions can freeze for
+    seconds while one peer's link is congested (zenoh issue #2581, docs/MAVLINK.md): a healthy agent or the
+    supervisor then receives nothing, and the run fails on formation or ends incomplete. Measured: 2 of about 14
+    runs of this row (CI's among them) before bus.block_close_us, 1 of about 20 after. A collision (the whole
+    swarm's separation below d_min), a refused setpoint or an autopilot failsafe of the others fails at once."""
+
+    def make(work):
+        row = netdrop_row(True, work)
+        assert not row.skipped, row.note
+        return row
+
+    row, run = rerun_once(make, lambda r: r.passed, tmp_path, "mavlink-netdrop-40")
     m = row.measured
-    if not row.passed and m["safety_ok"]:  # separations, the others' failsafes, refused setpoints
-        with capsys.disabled():
-            print(
-                f"\nnetdrop over MAVLink: first run failed, rerunning once:\n{diagnose(row, tmp_path / 'mavlink-netdrop-40')}"
-            )
-        (tmp_path / "rerun").mkdir()
-        row = netdrop_row(True, tmp_path / "rerun")
-        m = row.measured
-    run = tmp_path / ("rerun" if (tmp_path / "rerun").is_dir() else "") / "mavlink-netdrop-40"
     assert row.passed, diagnose(row, run)
     assert m["tcp_packets_dropped"] > 50 and m["others_autopilot_failsafes"] == 0, m
     # zenoh runs over TCP here: a dropped packet is retransmitted, so plans arrive late rather than lost (CI saw

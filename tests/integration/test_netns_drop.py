@@ -117,21 +117,12 @@ def _on_time_and_apart(m: dict) -> bool:
 
 
 @needs_netns
-def test_one_lossy_link_leaves_the_other_drones_on_time_and_apart(tmp_path: Path, capsys, diagnose):
-    """One rerun, never after two UAVs came closer than d_min: zenoh 1.10's peer sessions can freeze for
-    seconds while one peer's link is congested (zenoh issue #2581, docs/MAVLINK.md), and then a healthy agent
-    sends no final report (CI: ``others_deadline_miss_rate`` None, their formation at 2.0 m RMSE, their
-    separation 1.49 m); the same rule as the MAVLink row's test (test_faults_mavlink_more.py)."""
-    row = _checked_row(tmp_path)
-    m = row.measured
-    if not _on_time_and_apart(m) and m["safety_ok"]:
-        with capsys.disabled():
-            print(f"\nnetdrop: first run failed, rerunning once:\n{diagnose(row, tmp_path / 'netdrop-40')}")
-        (tmp_path / "rerun").mkdir()
-        row = _checked_row(tmp_path / "rerun")
-        m = row.measured
-    run = tmp_path / ("rerun" if (tmp_path / "rerun").is_dir() else "") / "netdrop-40"
-    assert _on_time_and_apart(m), diagnose(row, run)
+def test_one_lossy_link_leaves_the_other_drones_on_time_and_apart(tmp_path: Path, rerun_once, diagnose):
+    """One rerun, never after two UAVs came closer than d_min (``rerun_once``): a zenoh freeze left a healthy
+    agent without its final report (CI: ``others_deadline_miss_rate`` None, their formation at 2.0 m RMSE,
+    their separation 1.49 m); the same rule as the MAVLink row's test (test_faults_mavlink_more.py)."""
+    row, run = rerun_once(_checked_row, lambda r: _on_time_and_apart(r.measured), tmp_path, "netdrop-40")
+    assert _on_time_and_apart(row.measured), diagnose(row, run)
     # The formation half of the target (the others' RMSE <= 0.05 m) is the fault table's row, reported there as
     # measured: it passed in 14 of 14 quick runs at 2204f98 and failed at 0.054 m in one later run under load
     # (docs/FAULTS.md); a test that failed on that margin would fail CI on the load of the machine.

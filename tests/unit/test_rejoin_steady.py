@@ -26,8 +26,7 @@ class _Agent:
 
 def _proc(holds_force: bool, steady: float = 2.0, clock: str = "realtime"):
     cfg = load_config(None, [f"agent.rejoin_steady_s={steady}", f"clock={clock}"])
-    veh = SimpleNamespace(holds_force=holds_force)
-    return SimpleNamespace(cfg=cfg, agent=_Agent(), vehicle=veh, _steady_at=None, _link_holds=0)
+    return SimpleNamespace(cfg=cfg, agent=_Agent(), _holds_force=holds_force, _steady_at=None, _link_holds=0)
 
 
 def _state(t: float) -> VehicleState:
@@ -42,22 +41,22 @@ def test_a_force_vehicle_is_left_to_its_failsafe_until_steady():
     p, now = _proc(True), time.monotonic()
     AgentProcess._hold_until_steady(p, _state(4.0), now)
     assert p._link_holds == 1 and p.agent.mode == "fly"  # its mission is kept; it just sends nothing
-    assert AgentProcess._left_to_failsafe(p)
+    assert AgentProcess._waiting_for_steady(p, _state(4.2))
     AgentProcess._hold_until_steady(p, _state(5.0), now + 1.0)  # lost again meanwhile: the wait starts again
     assert p._steady_at == now + 3.0 and p._link_holds == 1
     _over(p)
-    assert not AgentProcess._left_to_failsafe(p) and p._steady_at is None
+    assert not AgentProcess._waiting_for_steady(p, _state(4.2)) and p._steady_at is None
 
 
 def test_a_setpoint_vehicle_is_held_where_it_is_then_flies_on():
     p = _proc(False)
     AgentProcess._hold_until_steady(p, _state(4.0), time.monotonic())
     assert p.agent.mode == "hold" and p.agent.changes[0] == ("hold", 4.0, (1.0, 2.0, 3.0))
-    assert not AgentProcess._left_to_failsafe(p)  # commanded: the hold setpoints
-    AgentProcess._rejoin_when_steady(p, _state(4.5))
+    assert not AgentProcess._waiting_for_steady(p, _state(4.2))  # commanded: the hold setpoints
+    AgentProcess._waiting_for_steady(p, _state(4.5))
     assert p.agent.mode == "hold"  # not steady yet
     _over(p)
-    AgentProcess._rejoin_when_steady(p, _state(7.0))
+    AgentProcess._waiting_for_steady(p, _state(7.0))
     assert p.agent.mode == "fly" and p._steady_at is None
 
 
@@ -66,7 +65,7 @@ def test_an_operators_mode_meanwhile_stays():
     AgentProcess._hold_until_steady(p, _state(4.0), time.monotonic())
     p.agent.mode = "land"  # a ModeRequest while it waited
     _over(p)
-    AgentProcess._rejoin_when_steady(p, _state(7.0))
+    AgentProcess._waiting_for_steady(p, _state(7.0))
     assert p.agent.mode == "land"
 
 
@@ -74,7 +73,11 @@ def test_zero_flies_on_at_once():
     for holds in (True, False):
         p = _proc(holds, 0.0)
         AgentProcess._hold_until_steady(p, _state(4.0), time.monotonic())
-        assert p.agent.mode == "fly" and p._link_holds == 0 and not AgentProcess._left_to_failsafe(p)
+        assert (
+            p.agent.mode == "fly"
+            and p._link_holds == 0
+            and not AgentProcess._waiting_for_steady(p, _state(4.2))
+        )
 
 
 def test_lockstep_never_holds_for_it():
@@ -83,4 +86,8 @@ def test_lockstep_never_holds_for_it():
     for holds in (True, False):
         p = _proc(holds, clock="lockstep")
         assert not AgentProcess._hold_until_steady(p, _state(4.0), time.monotonic())
-        assert p.agent.mode == "fly" and p._steady_at is None and not AgentProcess._left_to_failsafe(p)
+        assert (
+            p.agent.mode == "fly"
+            and p._steady_at is None
+            and not AgentProcess._waiting_for_steady(p, _state(4.2))
+        )
