@@ -56,11 +56,13 @@ def _tls(pki_dir: Path, name: str, side: str) -> dict[str, Any]:
     }
 
 
-CLIENT_RETRY = {"period_init_ms": 250, "period_max_ms": 1000, "period_increase_factor": 2}
-"""How a client re-dials its router after losing it (zenoh's default 1 s doubling to 4 s): measured in the
-lab of ``tests/integration/test_lab_netns.py``, a router restart that took 1.8 s on the busy box left the
-drones 3.0 s without it (the redial at +1 s failed, the next came at +3 s) and the test's 2 s bound failed;
-at 250 ms doubling to 1 s a drone is back within 1 s of its router's return."""
+CLIENT_RETRY = {"period_init_ms": 250, "period_max_ms": 250, "period_increase_factor": 1}
+"""How a client re-dials its router after losing it: every 250 ms (zenoh's default: 1 s doubling to 4 s).
+Measured in the lab of ``tests/integration/test_lab_netns.py``: a router restart that took 1.8 s on the busy
+box left the drones 3.0 s without it (the redial at +1 s failed, the next came at +3 s); doubling from 250 ms
+(redials at +0.25, 0.75, 1.75 s) still left 1.75 s and 16 % of the plans lost for a 1.6 s restart. At a
+constant 250 ms a drone is back within 250 ms of its router's return, for one TCP connect a quarter second
+while the router is down."""
 
 
 def _common(mode: str) -> dict[str, Any]:
